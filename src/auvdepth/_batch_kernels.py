@@ -81,7 +81,7 @@ N_METRICS = len(METRIC_NAMES)
 ) = range(N_METRICS)
 
 #: Lanes per block of the compiled kernel (all state of a block stays in L1/L2 cache).
-BLOCK = 128
+BLOCK = 64
 #: Lane padding of a block (a multiple of the widest SIMD vector of doubles).
 VEC = 8
 

@@ -8,7 +8,10 @@ optional.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import threading
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -29,18 +32,50 @@ from ._batch_kernels import (
     VEC,
 )
 
-# Rows of the flat per-block work array of the 4-state fast path: every access is
-# ``S[ROW * BLOCK + j]`` with a compile-time row, so that LLVM sees one base pointer and
-# constant distances and vectorises a fused loop without runtime alias checks.
-_PH = 0  # phi[i, q] at row _PH + 4 i + q
+# Rows of the flat per-block work array: every access is ``S[ROW * BLOCK + j]`` with a
+# compile-time row, so that LLVM sees one base pointer and constant distances and
+# vectorises the fused loop without runtime alias checks between the lane state arrays.
+_PH = 0  # phi[i, q] at row _PH + 4 i + q (4-state fast path)
 _G0 = 16
 _G1 = 20
 _X = 24
-_YV = 28
-_NRM = 29
+_YV = 28  # the measured output y_k
+_NRM = 29  # |x_{k+1}|^2; rows below it are the plant, zeroed when a lane diverges
 _U0 = 30
 _U1 = 31
-_NS = 32
+_DER = 32  # derivative state
+_SPR = 33  # previous derivative signal
+_INT = 34  # integral
+_AP = 35  # applied angle a_k
+_ERR = 36
+_UV = 37
+_WV = 38
+_EV = 39  # raw-reference error of the last sample (steady-state error)
+_IAE = 40
+_AEP = 41
+_ISE = 42
+_SEP = 43
+_PEAK = 44
+_SATT = 45
+_LIMP = 46
+_Y0 = 47  # output at the final command step
+_SIZE = 48  # final command - y0
+_SG = 49  # sign of _SIZE (+-1); es = (y - y0) sg, and the progress is p = es / |size|
+_ESV = 50  # es of the latest sample
+_ESP = 51  # es of the sample before (for the 10 % / 90 % interpolation)
+_EMAX = 52  # largest es so far (max p = EMAX / |size|)
+_TH10 = 53  # smallest es with p >= 0.1 (+inf once the time is recorded)
+_TH90 = 54
+_EL = 55  # es range of the settling band: outside iff es < EL or es > EH
+_EH = 56
+_T10 = 57
+_T90 = 58
+_LOUT = 59  # last sample outside the band (-1: none)
+_ESLAST = 60  # es at that sample
+_ESAFTER = 61  # es at the sample after it
+_ALIVE = 62
+_DIVT = 63
+_NS = 64
 
 
 def _numba_block_kernel(
@@ -63,11 +98,14 @@ def _numba_block_kernel(
 ) -> None:  # pragma: no cover - compiled by numba; tested through simulate_batch
     """Lanes lane_lo .. lane_hi - 1, in blocks; inner loops over the lanes of a block.
 
-    Each inner loop is a short sequence of arithmetic and selects over the lanes of a
-    block, reading and writing few 1-D arrays, so that LLVM vectorises it (its runtime
-    alias checks stay few). Rare events (a lane leaving the divergence bound) are found
-    by an integer reduction and handled in a scalar branch. Blocks are padded to VEC
-    lanes with inert lanes (zero plant, marked dead).
+    4-state plants with one delay for the block (the common case) take one fused pass
+    over the lanes per sample (:func:`_fused4`: controller, actuator, integral, metrics
+    and the state update). Other cases, and the samples up to the final command step,
+    take a sequence of short passes over the lanes. Rare events (a lane leaving the
+    divergence bound, a first 10 % / 90 % crossing) are found by an integer reduction and
+    handled in a scalar branch. Blocks are padded to VEC lanes with inert lanes (zero
+    plant, marked dead). Every lane does the same IEEE operations in the same order on
+    both paths (no fast-math), so results do not depend on the path or the block.
     """
     n = phi.shape[0]
     K = ref.shape[0]
@@ -91,6 +129,7 @@ def _numba_block_kernel(
     saturated = ci[4] != 0
     nan = np.nan
     inf = np.inf
+    B = BLOCK
     for b0 in range(lane_lo, lane_hi, BLOCK):
         m = min(BLOCK, lane_hi - b0)
         ph = np.zeros((n, n, BLOCK))
@@ -111,51 +150,73 @@ def _numba_block_kernel(
         for j in range(m):
             uniform = uniform and ndl[j] == ndl[0]
             L = max(L, ndl[j] + 2)
+        nd0 = ndl[0]
+        plain = uniform and nd0 == 0
+        for i in range(n):
+            for j in range(m):
+                plain = plain and gamma1[i, b0 + j] == 0.0
         ring = np.zeros((L, BLOCK))
         fast = n == 4
         S = np.zeros(_NS * BLOCK)
         if fast:
             for i in range(4):
                 for j in range(m):
-                    S[(_G0 + i) * BLOCK + j] = gamma0[i, b0 + j]
-                    S[(_G1 + i) * BLOCK + j] = gamma1[i, b0 + j]
+                    S[(_G0 + i) * B + j] = gamma0[i, b0 + j]
+                    S[(_G1 + i) * B + j] = gamma1[i, b0 + j]
                 for q in range(4):
                     for j in range(m):
-                        S[(_PH + 4 * i + q) * BLOCK + j] = phi[i, q, b0 + j]
+                        S[(_PH + 4 * i + q) * B + j] = phi[i, q, b0 + j]
+        # per-lane state: views of rows of S (the short passes) or S itself (_fused4)
         x = np.zeros((n, BLOCK))
         xn = np.zeros((n, BLOCK))
-        yv = S[_YV * BLOCK : (_YV + 1) * BLOCK]
-        u0 = S[_U0 * BLOCK : (_U0 + 1) * BLOCK]
-        u1 = S[_U1 * BLOCK : (_U1 + 1) * BLOCK]
-        err = np.zeros(BLOCK)
-        sprev = np.zeros(BLOCK)  # s_{-1} = -z_0 = 0 (at rest)
-        deriv = np.zeros(BLOCK)
-        uv = np.zeros(BLOCK)
-        wv = np.zeros(BLOCK)
-        integral = np.zeros(BLOCK)
-        a_prev = np.zeros(BLOCK)
-        alive = np.ones(BLOCK)
-        alive[m:] = 0.0
-        div_time = np.full(BLOCK, nan)
-        nrm = S[_NRM * BLOCK : (_NRM + 1) * BLOCK]
-        ev = np.zeros(BLOCK)
-        iae = np.zeros(BLOCK)
-        ise = np.zeros(BLOCK)
-        ae_prev = np.zeros(BLOCK)
-        se_prev = np.zeros(BLOCK)
-        peak = np.zeros(BLOCK)
-        sat_time = np.zeros(BLOCK)
-        lim_prev = np.zeros(BLOCK)
-        y0 = np.zeros(BLOCK)
-        size = np.ones(BLOCK)
-        pv = np.zeros(BLOCK)
-        p_prev = np.zeros(BLOCK)
-        t10 = np.full(BLOCK, nan)
-        t90 = np.full(BLOCK, nan)
-        pmax = np.full(BLOCK, -inf)
-        last_out = np.full(BLOCK, -1.0)
-        dev_last = np.zeros(BLOCK)
-        dev_after = np.zeros(BLOCK)
+        yv = S[_YV * B : (_YV + 1) * B]
+        nrm = S[_NRM * B : (_NRM + 1) * B]
+        u0 = S[_U0 * B : (_U0 + 1) * B]
+        u1 = S[_U1 * B : (_U1 + 1) * B]
+        deriv = S[_DER * B : (_DER + 1) * B]
+        sprev = S[_SPR * B : (_SPR + 1) * B]  # s_{-1} = -z_0 = 0 (at rest)
+        integral = S[_INT * B : (_INT + 1) * B]
+        a_prev = S[_AP * B : (_AP + 1) * B]
+        err = S[_ERR * B : (_ERR + 1) * B]
+        uv = S[_UV * B : (_UV + 1) * B]
+        wv = S[_WV * B : (_WV + 1) * B]
+        ev = S[_EV * B : (_EV + 1) * B]
+        iae = S[_IAE * B : (_IAE + 1) * B]
+        ae_prev = S[_AEP * B : (_AEP + 1) * B]
+        ise = S[_ISE * B : (_ISE + 1) * B]
+        se_prev = S[_SEP * B : (_SEP + 1) * B]
+        peak = S[_PEAK * B : (_PEAK + 1) * B]
+        sat_time = S[_SATT * B : (_SATT + 1) * B]
+        lim_prev = S[_LIMP * B : (_LIMP + 1) * B]
+        y0 = S[_Y0 * B : (_Y0 + 1) * B]
+        size = S[_SIZE * B : (_SIZE + 1) * B]
+        sg = S[_SG * B : (_SG + 1) * B]
+        esv = S[_ESV * B : (_ESV + 1) * B]
+        esp = S[_ESP * B : (_ESP + 1) * B]
+        es_max = S[_EMAX * B : (_EMAX + 1) * B]
+        th10 = S[_TH10 * B : (_TH10 + 1) * B]
+        th90 = S[_TH90 * B : (_TH90 + 1) * B]
+        el = S[_EL * B : (_EL + 1) * B]
+        eh = S[_EH * B : (_EH + 1) * B]
+        t10 = S[_T10 * B : (_T10 + 1) * B]
+        t90 = S[_T90 * B : (_T90 + 1) * B]
+        last_out = S[_LOUT * B : (_LOUT + 1) * B]
+        es_last = S[_ESLAST * B : (_ESLAST + 1) * B]
+        es_after = S[_ESAFTER * B : (_ESAFTER + 1) * B]
+        alive = S[_ALIVE * B : (_ALIVE + 1) * B]
+        div_time = S[_DIVT * B : (_DIVT + 1) * B]
+        size[:] = 1.0
+        sg[:] = 1.0
+        th10[:] = inf
+        th90[:] = inf
+        el[:] = -inf
+        eh[:] = inf
+        t10[:] = nan
+        t90[:] = nan
+        es_max[:] = -inf
+        last_out[:] = -1.0
+        alive[:m] = 1.0
+        div_time[:] = nan
         emin = np.empty(VEC)
         emax = np.empty(VEC)
         n_kept = 0
@@ -175,169 +236,247 @@ def _numba_block_kernel(
             r = ref[k]
             rr = raw[k]
             slot = k % L
-            # controller and actuator, in the order of sampling._run_loop
             rs = ring[slot]
-            for j in range(BLOCK):
-                y = yv[j]
-                e = r - y
-                s = e if on_error else -y
-                d = alpha * deriv[j] + d_gain * (s - sprev[j])
-                deriv[j] = d
-                sprev[j] = s
-                u = kp * e + integral[j] + d
-                ap = a_prev[j]
-                lo = ap - band
-                lo = -sat if lo < -sat else lo
-                hi = ap + band
-                hi = sat if hi > sat else hi
-                w = lo if u < lo else (hi if u > hi else u)
-                a = ap + beta * (w - ap)
-                a_prev[j] = a
-                rs[j] = a
-                err[j] = e
-                uv[j] = u
-                wv[j] = w
-            if aw == 1:
-                for j in range(BLOCK):
-                    integral[j] = integral[j] + (ki_dt * err[j] + aw_gain * (wv[j] - uv[j]))
-            elif aw == 2:
-                for j in range(BLOCK):
-                    ie = ki_dt * err[j]
-                    skip = wv[j] != uv[j] and ie * (uv[j] - wv[j]) > 0.0
-                    integral[j] = integral[j] if skip else integral[j] + ie
-            else:
-                for j in range(BLOCK):
-                    integral[j] = integral[j] + ki_dt * err[j]
-            # streaming metrics of sample k
-            for j in range(BLOCK):
-                e = rr - yv[j]
-                ev[j] = e
-                ae = abs(e)
-                iae[j] += h * (ae + ae_prev[j])
-                ae_prev[j] = ae
-                se = e * e
-                ise[j] += h * (se + se_prev[j])
-                se_prev[j] = se
-                aa = abs(a_prev[j])
-                peak[j] = aa if aa > peak[j] else peak[j]
-                sat_time[j] += h * lim_prev[j]
-                lim_prev[j] = 1.0 if aa >= sat_thr else 0.0
-            if k == k0:
-                for j in range(BLOCK):
-                    y0[j] = yv[j]
-                    size[j] = final - yv[j]
-                for j in range(BLOCK):
-                    p = (yv[j] - y0[j]) / size[j]
-                    t10[j] = tk if p >= 0.1 else nan
-                    t90[j] = tk if p >= 0.9 else nan
-                    pmax[j] = p
-                    d = abs(p - 1.0)
-                    last_out[j] = k if d > sband else -1.0
-                    dev_last[j] = d
-                    p_prev[j] = p
-            elif k > k0:
-                kf = float(k)
-                crossed = 0
-                for j in range(BLOCK):
-                    p = (yv[j] - y0[j]) / size[j]
-                    pv[j] = p
-                    pmax[j] = p if p > pmax[j] else pmax[j]
-                    c10 = t10[j] != t10[j] and p >= 0.1
-                    c90 = t90[j] != t90[j] and p >= 0.9
-                    crossed |= 1 if (c10 or c90) else 0
-                    d = abs(p - 1.0)
-                    outside = d > sband
-                    after = (not outside) and last_out[j] == kf - 1.0
-                    dev_after[j] = d if after else dev_after[j]
-                    dev_last[j] = d if outside else dev_last[j]
-                    last_out[j] = kf if outside else last_out[j]
-                if crossed:  # rare: first reach of 10 % or 90 %, interpolated
-                    for j in range(BLOCK):
-                        p = pv[j]
-                        pp = p_prev[j]
-                        if t10[j] != t10[j] and p >= 0.1:
-                            t10[j] = tprev + h * (0.1 - pp) / (p - pp)
-                        if t90[j] != t90[j] and p >= 0.9:
-                            t90[j] = tprev + h * (0.9 - pp) / (p - pp)
-                for j in range(BLOCK):
-                    p_prev[j] = pv[j]
-            # envelope over the lanes inside the bound (VEC-wide partial min/max)
-            for v in range(VEC):
-                emin[v] = inf
-                emax[v] = -inf
-            for j0 in range(0, BLOCK, VEC):
+            fused = fast and uniform and k0 < k < K - 1
+            if not fused:
+                # envelope over the lanes inside the bound (VEC-wide partial min/max; the
+                # fused pass computes its own)
                 for v in range(VEC):
-                    yy = yv[j0 + v] if alive[j0 + v] != 0.0 else inf
-                    emin[v] = yy if yy < emin[v] else emin[v]
+                    emin[v] = inf
+                    emax[v] = -inf
+                for j0 in range(0, BLOCK, VEC):
+                    for v in range(VEC):
+                        yy = yv[j0 + v] if alive[j0 + v] != 0.0 else inf
+                        emin[v] = yy if yy < emin[v] else emin[v]
+                    for v in range(VEC):
+                        yy = yv[j0 + v] if alive[j0 + v] != 0.0 else -inf
+                        emax[v] = yy if yy > emax[v] else emax[v]
+                mn = env_min[k]
+                mx = env_max[k]
                 for v in range(VEC):
-                    yy = yv[j0 + v] if alive[j0 + v] != 0.0 else -inf
-                    emax[v] = yy if yy > emax[v] else emax[v]
-            mn = env_min[k]
-            mx = env_max[k]
-            for v in range(VEC):
-                mn = emin[v] if emin[v] < mn else mn
-                mx = emax[v] if emax[v] > mx else mx
-            env_min[k] = mn
-            env_max[k] = mx
+                    mn = emin[v] if emin[v] < mn else mn
+                    mx = emax[v] if emax[v] > mx else mx
+                env_min[k] = mn
+                env_max[k] = mx
             for c in range(n_kept):
                 j = kept[c]
                 if alive[j] != 0.0:
                     depth_keep[keep_slot[b0 + j], k] = yv[j]
-                    stern_keep[keep_slot[b0 + j], k] = a_prev[j]
-            if k == K - 1:
-                break
-            # delayed held inputs a_{k-n}, a_{k-n-1} (zero before t_0)
-            if uniform:
-                nd0 = ndl[0]
-                r0 = ring[(slot - nd0) % L]
-                r1 = ring[(slot - nd0 - 1) % L]
-                f0 = 1.0 if k - nd0 >= 0 else 0.0
-                f1 = 1.0 if k - nd0 - 1 >= 0 else 0.0
-                for j in range(BLOCK):
-                    u0[j] = r0[j] if f0 != 0.0 else 0.0
-                for j in range(BLOCK):
-                    u1[j] = r1[j] if f1 != 0.0 else 0.0
-            else:
-                for j in range(BLOCK):
-                    i0 = (slot - ndl[j]) % L
-                    i1 = (slot - ndl[j] - 1) % L
-                    u0[j] = ring[i0, j] if k - ndl[j] >= 0 else 0.0
-                    u1[j] = ring[i1, j] if k - ndl[j] - 1 >= 0 else 0.0
-            # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1}
-            bad = 0
-            if fast:
-                bad = _update4(S, out, bound2)
-            else:
-                for i in range(n):
-                    xi = xn[i]
-                    p0 = ph[i, 0]
-                    x0 = x[0]
+            if fused:
+                # inputs held over the next interval: a_{k-n} and a_{k-n-1}, zero before
+                # t_0; without a whole-sample delay they are a_k and a_{k-1}, taken inside
+                # the pass (and the ring is not needed: no later sample reads it)
+                if nd0 > 0:
+                    r0 = ring[(slot - nd0) % L]
+                    r1 = ring[(slot - nd0 - 1) % L]
+                    f0 = 1.0 if k - nd0 >= 0 else 0.0
+                    f1 = 1.0 if k - nd0 - 1 >= 0 else 0.0
                     for j in range(BLOCK):
-                        xi[j] = p0[j] * x0[j]
-                    for q in range(1, n):
-                        pq = ph[i, q]
-                        xq = x[q]
+                        u0[j] = r0[j] if f0 != 0.0 else 0.0
+                    for j in range(BLOCK):
+                        u1[j] = r1[j] if f1 != 0.0 else 0.0
+                if plain:
+                    flags, kmin, kmax = _fused4_plain(
+                        S,
+                        r,
+                        rr,
+                        h,
+                        float(k),
+                        nd0 == 0,
+                        kp,
+                        ki_dt,
+                        alpha,
+                        d_gain,
+                        aw_gain,
+                        sat,
+                        band,
+                        beta,
+                        sat_thr,
+                        sband,
+                        on_error,
+                        aw,
+                        out,
+                        bound2,
+                    )
+                else:
+                    flags, kmin, kmax = _fused4_general(
+                        S,
+                        r,
+                        rr,
+                        h,
+                        float(k),
+                        nd0 == 0,
+                        kp,
+                        ki_dt,
+                        alpha,
+                        d_gain,
+                        aw_gain,
+                        sat,
+                        band,
+                        beta,
+                        sat_thr,
+                        sband,
+                        on_error,
+                        aw,
+                        out,
+                        bound2,
+                    )
+                if kmin != _KEY_MAX:  # some lane is live
+                    mn = _from_order_key(kmin)
+                    mx = _from_order_key(kmax)
+                    env_min[k] = mn if mn < env_min[k] else env_min[k]
+                    env_max[k] = mx if mx > env_max[k] else env_max[k]
+                if nd0 > 0:
+                    for j in range(BLOCK):
+                        rs[j] = a_prev[j]
+                if flags & 2:
+                    _record_crossings(S, tprev, h)
+                for c in range(n_kept):
+                    j = kept[c]
+                    if alive[j] != 0.0:
+                        stern_keep[keep_slot[b0 + j], k] = a_prev[j]
+                bad = flags & 1
+            else:
+                # controller and actuator, in the order of sampling._run_loop
+                for j in range(BLOCK):
+                    y = yv[j]
+                    e = r - y
+                    s = e if on_error else -y
+                    d = alpha * deriv[j] + d_gain * (s - sprev[j])
+                    deriv[j] = d
+                    sprev[j] = s
+                    u = kp * e + integral[j] + d
+                    ap = a_prev[j]
+                    lo = ap - band
+                    lo = -sat if lo < -sat else lo
+                    hi = ap + band
+                    hi = sat if hi > sat else hi
+                    w = lo if u < lo else (hi if u > hi else u)
+                    a = ap + beta * (w - ap)
+                    a_prev[j] = a
+                    rs[j] = a
+                    err[j] = e
+                    uv[j] = u
+                    wv[j] = w
+                if aw == 1:
+                    for j in range(BLOCK):
+                        integral[j] = integral[j] + (ki_dt * err[j] + aw_gain * (wv[j] - uv[j]))
+                elif aw == 2:
+                    for j in range(BLOCK):
+                        ie = ki_dt * err[j]
+                        skip = wv[j] != uv[j] and ie * (uv[j] - wv[j]) > 0.0
+                        integral[j] = integral[j] if skip else integral[j] + ie
+                else:
+                    for j in range(BLOCK):
+                        integral[j] = integral[j] + ki_dt * err[j]
+                # streaming metrics of sample k
+                for j in range(BLOCK):
+                    e = rr - yv[j]
+                    ev[j] = e
+                    ae = abs(e)
+                    iae[j] += h * (ae + ae_prev[j])
+                    ae_prev[j] = ae
+                    se = e * e
+                    ise[j] += h * (se + se_prev[j])
+                    se_prev[j] = se
+                    aa = abs(a_prev[j])
+                    peak[j] = aa if aa > peak[j] else peak[j]
+                    sat_time[j] += h * lim_prev[j]
+                    lim_prev[j] = 1.0 if aa >= sat_thr else 0.0
+                if k == k0:  # progress p = (y - y0) / size towards the final command
+                    for j in range(BLOCK):
+                        y0[j] = yv[j]
+                        size[j] = final - yv[j]
+                        sz = size[j]
+                        sgn = -1.0 if sz < 0.0 else 1.0
+                        sg[j] = sgn
+                        a_s = abs(sz)
+                        if 0.0 < a_s < inf:
+                            th10[j] = first_reaching(a_s, 0.1)
+                            th90[j] = first_reaching(a_s, 0.9)
+                            el[j], eh[j] = band_edges(a_s, sband)
+                        es = (yv[j] - y0[j]) * sgn
+                        esv[j] = es
+                        t10[j] = tk if es >= th10[j] else nan
+                        th10[j] = inf if es >= th10[j] else th10[j]
+                        t90[j] = tk if es >= th90[j] else nan
+                        th90[j] = inf if es >= th90[j] else th90[j]
+                        es_max[j] = es
+                        last_out[j] = k if (es > eh[j] or es < el[j]) else -1.0
+                        es_last[j] = es
+                elif k > k0:
+                    kf = float(k)
+                    crossed = 0
+                    for j in range(BLOCK):
+                        es = (yv[j] - y0[j]) * sg[j]
+                        esp[j] = esv[j]
+                        esv[j] = es
+                        es_max[j] = es if es > es_max[j] else es_max[j]
+                        crossed |= 1 if (es >= th10[j]) | (es >= th90[j]) else 0
+                        outside = (es > eh[j]) | (es < el[j])
+                        after = (not outside) & (last_out[j] == kf - 1.0)
+                        es_after[j] = es if after else es_after[j]
+                        es_last[j] = es if outside else es_last[j]
+                        last_out[j] = kf if outside else last_out[j]
+                    if crossed:
+                        _record_crossings(S, tprev, h)
+                for c in range(n_kept):
+                    j = kept[c]
+                    if alive[j] != 0.0:
+                        stern_keep[keep_slot[b0 + j], k] = a_prev[j]
+                if k == K - 1:
+                    break
+                # delayed held inputs a_{k-n}, a_{k-n-1} (zero before t_0)
+                if uniform:
+                    r0 = ring[(slot - nd0) % L]
+                    r1 = ring[(slot - nd0 - 1) % L]
+                    f0 = 1.0 if k - nd0 >= 0 else 0.0
+                    f1 = 1.0 if k - nd0 - 1 >= 0 else 0.0
+                    for j in range(BLOCK):
+                        u0[j] = r0[j] if f0 != 0.0 else 0.0
+                    for j in range(BLOCK):
+                        u1[j] = r1[j] if f1 != 0.0 else 0.0
+                else:
+                    for j in range(BLOCK):
+                        i0 = (slot - ndl[j]) % L
+                        i1 = (slot - ndl[j] - 1) % L
+                        u0[j] = ring[i0, j] if k - ndl[j] >= 0 else 0.0
+                        u1[j] = ring[i1, j] if k - ndl[j] - 1 >= 0 else 0.0
+                # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1}
+                bad = 0
+                if fast:
+                    bad = _update4(S, out, bound2)
+                else:
+                    for i in range(n):
+                        xi = xn[i]
+                        p0 = ph[i, 0]
+                        x0 = x[0]
                         for j in range(BLOCK):
-                            xi[j] += pq[j] * xq[j]
-                    gi = g0[i]
+                            xi[j] = p0[j] * x0[j]
+                        for q in range(1, n):
+                            pq = ph[i, q]
+                            xq = x[q]
+                            for j in range(BLOCK):
+                                xi[j] += pq[j] * xq[j]
+                        gi = g0[i]
+                        for j in range(BLOCK):
+                            xi[j] = xi[j] + gi[j] * u0[j]
+                        gi = g1[i]
+                        for j in range(BLOCK):
+                            xi[j] = xi[j] + gi[j] * u1[j]
+                    x0 = xn[0]
                     for j in range(BLOCK):
-                        xi[j] = xi[j] + gi[j] * u0[j]
-                    gi = g1[i]
+                        nrm[j] = x0[j] * x0[j]
+                    for i in range(1, n):
+                        xi = xn[i]
+                        for j in range(BLOCK):
+                            nrm[j] += xi[j] * xi[j]
                     for j in range(BLOCK):
-                        xi[j] = xi[j] + gi[j] * u1[j]
-                x0 = xn[0]
-                for j in range(BLOCK):
-                    nrm[j] = x0[j] * x0[j]
-                for i in range(1, n):
-                    xi = xn[i]
+                        bad |= 0 if nrm[j] < bound2 else 1
+                    x, xn = xn, x
+                    xo = x[out]
                     for j in range(BLOCK):
-                        nrm[j] += xi[j] * xi[j]
-                for j in range(BLOCK):
-                    bad |= 0 if nrm[j] < bound2 else 1
-                x, xn = xn, x
-                xo = x[out]
-                for j in range(BLOCK):
-                    yv[j] = xo[j]
+                        yv[j] = xo[j]
             if bad:  # rare: stop the lanes that left the bound, make them inert
                 for j in range(BLOCK):
                     if not (nrm[j] < bound2):
@@ -352,7 +491,7 @@ def _numba_block_kernel(
                             for q in range(n):
                                 ph[i, q, j] = 0.0
                         for r_ in range(_NRM):
-                            S[r_ * BLOCK + j] = 0.0
+                            S[r_ * B + j] = 0.0
         # accumulators -> metrics (as auvdepth.metrics.step_metrics)
         ts = k0 * dt
         defined = K - k0 >= 2
@@ -366,6 +505,7 @@ def _numba_block_kernel(
                 continue
             if defined and size[j] != 0.0:
                 metrics[M_RISE, g] = t90[j] - t10[j]
+                a_s = abs(size[j])
                 jo = int(last_out[j])
                 if jo < 0:
                     settle = ts - ts
@@ -374,11 +514,11 @@ def _numba_block_kernel(
                 else:
                     tj = jo * dt
                     tj1 = (jo + 1) * dt
-                    settle = (
-                        tj + (tj1 - tj) * (dev_last[j] - sband) / (dev_last[j] - dev_after[j]) - ts
-                    )
+                    dev_last = abs(es_last[j] / a_s - 1.0)
+                    dev_after = abs(es_after[j] / a_s - 1.0)
+                    settle = tj + (tj1 - tj) * (dev_last - sband) / (dev_last - dev_after) - ts
                 metrics[M_SETTLE, g] = settle
-                metrics[M_OVERSHOOT, g] = 100.0 * max(0.0, pmax[j] - 1.0)
+                metrics[M_OVERSHOOT, g] = 100.0 * max(0.0, es_max[j] / a_s - 1.0)
             else:
                 metrics[M_RISE, g] = nan
                 metrics[M_SETTLE, g] = nan
@@ -390,6 +530,242 @@ def _numba_block_kernel(
             metrics[M_SAT_TIME, g] = sat_time[j] if saturated else nan
             metrics[M_DIVERGED, g] = 0.0
             metrics[M_DIVERGENCE_TIME, g] = nan
+
+
+def _make_fused4(plain: bool) -> Any:
+    """The fused pass, specialised on ``plain``: no input delay and gamma1 = 0 in the block
+    (numba compiles the closure with ``plain`` a constant; adding gamma1 u1 = 0 would only
+    change the sign of a zero)."""
+
+    def fused4(
+        S: Any,
+        r: float,
+        rr: float,
+        h: float,
+        kf: float,
+        no_delay: bool,
+        kp: float,
+        ki_dt: float,
+        alpha: float,
+        d_gain: float,
+        aw_gain: float,
+        sat: float,
+        band: float,
+        beta: float,
+        sat_thr: float,
+        sband: float,
+        on_error: bool,
+        aw: int,
+        out: int,
+        bound2: float,
+    ) -> tuple[int, int, int]:  # pragma: no cover - numba
+        """One sample after the final command step, all lanes of a 4-state block in one pass.
+
+        Per lane, the operations of the short passes of ``_numba_block_kernel`` in their
+        order: controller and actuator, integral, metrics, progress, then the state update of
+        :func:`_update4`. Returns bit 0: a lane left the divergence bound; bit 1: a lane first
+        reached 10 % or 90 % (the caller records its times with :func:`_record_crossings`).
+        With ``no_delay`` the held inputs are a_k and a_{k-1}; else the caller fills rows _U0,
+        _U1 from the delay ring and writes a_k (row _AP) to it. Also returns the order keys
+        (:func:`_order_key`) of the smallest and largest y_k of the live lanes (the envelope).
+        """
+        B = BLOCK
+        bad = 0
+        crossed = 0
+        kmin = _KEY_MAX
+        kmax = -_KEY_MAX
+        for j in range(BLOCK):
+            y = S[_YV * B + j]
+            # envelope: an integer min/max reduction (vectorises; a float one does not)
+            key = _order_key(y)
+            live = S[_ALIVE * B + j] != 0.0
+            kmin = min(kmin, key if live else _KEY_MAX)
+            kmax = max(kmax, key if live else -_KEY_MAX)
+            # controller and actuator
+            e = r - y
+            s = e if on_error else -y
+            d = alpha * S[_DER * B + j] + d_gain * (s - S[_SPR * B + j])
+            S[_DER * B + j] = d
+            S[_SPR * B + j] = s
+            ig = S[_INT * B + j]
+            u = kp * e + ig + d
+            ap = S[_AP * B + j]
+            lo = ap - band
+            lo = -sat if lo < -sat else lo
+            hi = ap + band
+            hi = sat if hi > sat else hi
+            w = lo if u < lo else (hi if u > hi else u)
+            a = ap + beta * (w - ap)
+            S[_AP * B + j] = a
+            ie = ki_dt * e
+            if aw == 1:
+                ig = ig + (ie + aw_gain * (w - u))
+            elif aw == 2:
+                skip = w != u and ie * (u - w) > 0.0
+                ig = ig if skip else ig + ie
+            else:
+                ig = ig + ie
+            S[_INT * B + j] = ig
+            # streaming metrics
+            em = rr - y  # (the steady-state error row is written at the last sample only)
+            ae = abs(em)
+            S[_IAE * B + j] = S[_IAE * B + j] + h * (ae + S[_AEP * B + j])
+            S[_AEP * B + j] = ae
+            se = em * em
+            S[_ISE * B + j] = S[_ISE * B + j] + h * (se + S[_SEP * B + j])
+            S[_SEP * B + j] = se
+            aa = abs(a)
+            pk = S[_PEAK * B + j]
+            S[_PEAK * B + j] = aa if aa > pk else pk
+            S[_SATT * B + j] = S[_SATT * B + j] + h * S[_LIMP * B + j]
+            S[_LIMP * B + j] = 1.0 if aa >= sat_thr else 0.0
+            # progress towards the final command, as es = p |size| (no division, see
+            # first_reaching and band_edges)
+            es = (y - S[_Y0 * B + j]) * S[_SG * B + j]
+            S[_ESP * B + j] = S[_ESV * B + j]
+            S[_ESV * B + j] = es
+            emx = S[_EMAX * B + j]
+            S[_EMAX * B + j] = es if es > emx else emx
+            crossed |= 1 if (es >= S[_TH10 * B + j]) | (es >= S[_TH90 * B + j]) else 0
+            outside = (es > S[_EH * B + j]) | (es < S[_EL * B + j])
+            lout = S[_LOUT * B + j]
+            after = (not outside) & (lout == kf - 1.0)
+            S[_ESAFTER * B + j] = es if after else S[_ESAFTER * B + j]
+            S[_ESLAST * B + j] = es if outside else S[_ESLAST * B + j]
+            S[_LOUT * B + j] = kf if outside else lout
+            # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1}
+            if plain:
+                w0 = a
+            else:
+                w0 = S[_U0 * B + j]  # loaded unconditionally (a conditional load blocks
+                w1 = S[_U1 * B + j]  # vectorising)
+                w0 = a if no_delay else w0
+                w1 = ap if no_delay else w1
+            a0 = S[(_X + 0) * B + j]
+            a1 = S[(_X + 1) * B + j]
+            a2 = S[(_X + 2) * B + j]
+            a3 = S[(_X + 3) * B + j]
+            v0 = S[(_PH + 0) * B + j] * a0
+            v0 += S[(_PH + 1) * B + j] * a1
+            v0 += S[(_PH + 2) * B + j] * a2
+            v0 += S[(_PH + 3) * B + j] * a3
+            v0 = v0 + S[(_G0 + 0) * B + j] * w0
+            if not plain:
+                v0 = v0 + S[(_G1 + 0) * B + j] * w1
+            v1 = S[(_PH + 4) * B + j] * a0
+            v1 += S[(_PH + 5) * B + j] * a1
+            v1 += S[(_PH + 6) * B + j] * a2
+            v1 += S[(_PH + 7) * B + j] * a3
+            v1 = v1 + S[(_G0 + 1) * B + j] * w0
+            if not plain:
+                v1 = v1 + S[(_G1 + 1) * B + j] * w1
+            v2 = S[(_PH + 8) * B + j] * a0
+            v2 += S[(_PH + 9) * B + j] * a1
+            v2 += S[(_PH + 10) * B + j] * a2
+            v2 += S[(_PH + 11) * B + j] * a3
+            v2 = v2 + S[(_G0 + 2) * B + j] * w0
+            if not plain:
+                v2 = v2 + S[(_G1 + 2) * B + j] * w1
+            v3 = S[(_PH + 12) * B + j] * a0
+            v3 += S[(_PH + 13) * B + j] * a1
+            v3 += S[(_PH + 14) * B + j] * a2
+            v3 += S[(_PH + 15) * B + j] * a3
+            v3 = v3 + S[(_G0 + 3) * B + j] * w0
+            if not plain:
+                v3 = v3 + S[(_G1 + 3) * B + j] * w1
+            S[(_X + 0) * B + j] = v0
+            S[(_X + 1) * B + j] = v1
+            S[(_X + 2) * B + j] = v2
+            S[(_X + 3) * B + j] = v3
+            nr = v0 * v0
+            nr += v1 * v1
+            nr += v2 * v2
+            nr += v3 * v3
+            S[_NRM * B + j] = nr
+            bad |= 0 if nr < bound2 else 1
+            S[_YV * B + j] = v0 if out == 0 else (v1 if out == 1 else (v2 if out == 2 else v3))
+        return bad | (crossed << 1), kmin, kmax
+
+    return fused4
+
+
+_fused4_plain = _make_fused4(True)
+_fused4_general = _make_fused4(False)
+
+#: Order keys: int64 with the order of the doubles (-0.0 just below +0.0), see _order_key.
+_KEY_MAX = np.iinfo(np.int64).max
+
+
+def _order_key(x: float) -> int:
+    """An int64 with the order of ``x`` among doubles (NaN excluded): the bits, with the
+    magnitude bits flipped for negative ``x``. Its own inverse (see _from_order_key)."""
+    b = int(np.float64(x).view(np.int64))
+    return b ^ ((b >> 63) & 0x7FFFFFFFFFFFFFFF)
+
+
+def _from_order_key(k: int) -> float:
+    """The double of an order key."""
+    b = k ^ ((k >> 63) & 0x7FFFFFFFFFFFFFFF)
+    return float(np.int64(b).view(np.float64))
+
+
+def first_reaching(s: float, c: float) -> float:
+    """The smallest double ``e`` with ``e / s >= c`` in floating point (``s > 0`` finite).
+
+    Correctly rounded division is monotone in ``e``, so ``fl(e / s) >= c`` holds exactly
+    for ``e >= first_reaching(s, c)``: the kernels compare ``e`` with it instead of dividing
+    at every sample, with bit-identical decisions. The start ``c s`` is within an ulp or
+    two of the answer; the loops step to it one ulp at a time.
+    """
+    e = c * s
+    while e / s >= c:
+        e = np.nextafter(e, -np.inf)
+    while e / s < c:
+        e = np.nextafter(e, np.inf)
+    return e
+
+
+def _inside_band(e: float, s: float, band: float) -> bool:
+    return not (abs(e / s - 1.0) > band)
+
+
+def band_edges(s: float, band: float) -> tuple[float, float]:
+    """The doubles ``lo, hi`` with ``|fl(fl(e / s) - 1)| <= band`` exactly for ``lo <= e <= hi``.
+
+    (``s > 0`` finite, ``0 <= band < 1``.) ``e / s`` and ``x - 1`` are monotone in floating
+    point, so the set is an interval of ``e``; its ends are found one ulp at a time from
+    ``(1 -+ band) s``.
+    """
+    hi = (1.0 + band) * s
+    while not _inside_band(hi, s, band):
+        hi = np.nextafter(hi, -np.inf)
+    while _inside_band(np.nextafter(hi, np.inf), s, band):
+        hi = np.nextafter(hi, np.inf)
+    lo = (1.0 - band) * s
+    while not _inside_band(lo, s, band):
+        lo = np.nextafter(lo, np.inf)
+    while _inside_band(np.nextafter(lo, -np.inf), s, band):
+        lo = np.nextafter(lo, -np.inf)
+    return lo, hi
+
+
+def _record_crossings(S: Any, tprev: float, h: float) -> None:  # pragma: no cover - numba
+    """Rare: lanes whose progress first reached 10 % or 90 % at this sample get the
+    crossing time interpolated between this sample and the one before (as
+    :func:`auvdepth.metrics.step_metrics`), and their threshold is retired (+inf)."""
+    B = BLOCK
+    for j in range(BLOCK):
+        es = S[_ESV * B + j]
+        if es >= S[_TH10 * B + j] or es >= S[_TH90 * B + j]:
+            a_s = abs(S[_SIZE * B + j])
+            p = es / a_s
+            pp = S[_ESP * B + j] / a_s
+            if es >= S[_TH10 * B + j]:
+                S[_T10 * B + j] = tprev + h * (0.1 - pp) / (p - pp)
+                S[_TH10 * B + j] = np.inf
+            if es >= S[_TH90 * B + j]:
+                S[_T90 * B + j] = tprev + h * (0.9 - pp) / (p - pp)
+                S[_TH90 * B + j] = np.inf
 
 
 def _update4(S: Any, out: int, bound2: float) -> int:  # pragma: no cover - numba
@@ -443,6 +819,7 @@ def _update4(S: Any, out: int, bound2: float) -> int:  # pragma: no cover - numb
 
 
 _COMPILED: Any = None
+_LOCK = threading.Lock()
 _CACHE = os.environ.get("AUVDEPTH_NUMBA_CACHE", "1") != "0"
 
 
@@ -455,22 +832,150 @@ def numba_available() -> bool:
     return True
 
 
-def compiled_kernel() -> Any:
-    """The numba-compiled block kernel (compiled, or loaded from numba's cache, once)."""
-    global _COMPILED
-    if _COMPILED is None:
-        import numba
+#: The Python originals of the functions rebound to compiled ones by :func:`compiled_kernel`.
+PYTHON_FUNCTIONS: dict[str, Any] = {}
 
-        # the kernel calls _update4 through this module's globals: bind the compiled one
-        globals()["_update4"] = numba.njit(
-            nogil=True,
-            cache=_CACHE,
-            error_model="numpy",
-            boundscheck=False,
-            fastmath=False,
-            inline="always",
-        )(_update4)
+
+def _forced_vector_width() -> int:
+    """8 doubles per SIMD vector on a host with AVX-512F, else 0 (LLVM chooses).
+
+    LLVM's cost model prefers 256-bit vectors on AVX-512 CPUs (a compromise for code
+    that mixes scalar and vector work); this kernel is almost all lane-parallel
+    arithmetic and runs faster with 512-bit vectors (see benchmarks/bench_batch.py).
+    Left to LLVM when numba is told to target another CPU (``NUMBA_CPU_NAME``/
+    ``NUMBA_CPU_FEATURES``, e.g. for portable caches).
+    """
+    import numba
+    from llvmlite import binding
+
+    config: Any = numba.config
+    if config.CPU_NAME or config.CPU_FEATURES:
+        return 0
+    try:
+        return 8 if binding.get_host_cpu_features().get("avx512f", False) else 0
+    except RuntimeError:  # features not readable on this host
+        return 0
+
+
+@contextlib.contextmanager
+def _llvm_vector_width(width: int) -> Iterator[None]:
+    """LLVM's loop vectoriser forced to ``width`` lanes while compiling (0: its choice).
+
+    The option is process-wide; it is restored to LLVM's default on exit.
+    """
+    if not width:
+        yield
+        return
+    from llvmlite import binding
+
+    binding.set_option("auvdepth", f"-force-vector-width={width}")
+    try:
+        with _without_vectoriser_remarks():
+            yield
+    finally:
+        binding.set_option("auvdepth", "-force-vector-width=0")
+
+
+@contextlib.contextmanager
+def _without_vectoriser_remarks() -> Iterator[None]:
+    """Drop LLVM's "loop not vectorized" remarks (printed on the C stderr for each scalar
+    loop once a vector width is forced); anything else written to stderr meanwhile is
+    passed on when the block ends."""
+    import sys
+    import tempfile
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            kept = [
+                line
+                for line in tmp.read().decode(errors="replace").splitlines(keepends=True)
+                if not (line.startswith("remark: ") and "loop not vectorized" in line)
+            ]
+            if kept:
+                sys.stderr.write("".join(kept))
+
+
+def _bind_bit_intrinsics() -> None:
+    """Replace _order_key / _from_order_key by numba intrinsics (an LLVM bitcast)."""
+    import numba
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic
+
+    def keyed(to_int: bool) -> Any:
+        src, dst = (types.float64, types.int64) if to_int else (types.int64, types.float64)
+        ty = ir.IntType(64) if to_int else ir.DoubleType()
+
+        @intrinsic
+        def bitcast(typingctx: Any, x: Any) -> Any:
+            def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+                return builder.bitcast(args[0], ty)
+
+            return dst(src), codegen
+
+        return bitcast
+
+    to_bits, from_bits = keyed(True), keyed(False)
+    mask = 0x7FFFFFFFFFFFFFFF
+
+    def order_key(x: float) -> int:  # pragma: no cover - numba
+        b = to_bits(x)
+        return b ^ ((b >> 63) & mask)
+
+    def from_order_key(k: int) -> float:  # pragma: no cover - numba
+        return from_bits(k ^ ((k >> 63) & mask))
+
+    PYTHON_FUNCTIONS["_order_key"] = _order_key
+    PYTHON_FUNCTIONS["_from_order_key"] = _from_order_key
+    for name, fn in (("_order_key", order_key), ("_from_order_key", from_order_key)):
+        globals()[name] = numba.njit(
+            nogil=True, cache=_CACHE, error_model="numpy", boundscheck=False
+        )(fn)
+
+
+def compiled_kernel(args: tuple[Any, ...]) -> Any:
+    """The numba-compiled block kernel for these call arguments.
+
+    Compiled (or loaded from numba's on-disk cache) on first use of each argument
+    signature, with the vector width of :func:`_forced_vector_width`.
+    """
+    global _COMPILED
+    import numba
+
+    if _COMPILED is None:
+        # the kernel calls these through this module's globals: bind the compiled ones
+        _bind_bit_intrinsics()
+        for name in (
+            "_update4",
+            "_fused4_plain",
+            "_fused4_general",
+            "_record_crossings",
+            "first_reaching",
+            "band_edges",
+            "_inside_band",
+        ):
+            PYTHON_FUNCTIONS[name] = globals()[name]
+            globals()[name] = numba.njit(
+                nogil=True,
+                cache=_CACHE,
+                error_model="numpy",
+                boundscheck=False,
+                fastmath=False,
+            )(globals()[name])
         _COMPILED = numba.njit(
             nogil=True, cache=_CACHE, error_model="numpy", boundscheck=False, fastmath=False
         )(_numba_block_kernel)
+    sig = tuple(numba.typeof(a) for a in args)
+    if sig not in _COMPILED.signatures:
+        with _LOCK, _llvm_vector_width(_forced_vector_width()):
+            _COMPILED.compile(sig)
     return _COMPILED

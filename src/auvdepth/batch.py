@@ -638,10 +638,10 @@ def _run_numba(
     env_max: FloatArray,
 ) -> None:
     """Split the lanes into ``threads`` block-aligned ranges, one kernel call per range."""
-    kernel = _kernel_numba.compiled_kernel()
     blocks = -(-N // kern.BLOCK)
     parts = min(threads, blocks)
     edges = [min(N, (blocks * i // parts) * kern.BLOCK) for i in range(parts + 1)]
+    kernel = _kernel_numba.compiled_kernel((*args, 0, N, metrics, depth, stern, env_min, env_max))
     if parts == 1:
         kernel(*args, 0, N, metrics, depth, stern, env_min, env_max)
         return
