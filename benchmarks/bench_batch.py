@@ -57,6 +57,12 @@ STEPS = round(T_END / DT) + 1
 # controller: e = r - y (1), D = alpha D + g (s - s_prev) (4), u = kp e + I + D (3),
 # clip to the reachable set (2 add, 4 compare), lag a = a' + beta (w - a') (3) = 17.
 FLOPS_PER_VARIANT_STEP = 36 + 17
+# What the batch also computes per sample (the issue asks for metrics inside the batch):
+# divergence check |x|^2 < bound (4 mul, 3 add, 1 compare) = 8; IAE (error, abs, add,
+# multiply-add) 5; ISE 4; peak stern-plane angle (abs, max) 2; time in saturation
+# (multiply-add, compare) 3; progress towards the final command (multiply-add, max, two
+# threshold compares) 5; settling band (3 compares) 3; envelope (min, max) 2 = 32.
+FLOPS_PER_VARIANT_STEP_WITH_METRICS = FLOPS_PER_VARIANT_STEP + 32
 
 
 def variants(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -110,6 +116,26 @@ def peak_flop_rate(n: int = 2000) -> float:
     return 2.0 * n**3 / best_of(lambda: a @ a)
 
 
+def interleaved_best(fns: dict[str, object], rounds: int) -> dict[str, float]:
+    """Best time of each function over ``rounds`` rounds that run them in turn.
+
+    This machine's speed drifts (shared hosts): interleaving puts the peak-rate
+    measurement and the kernels under the same conditions before taking minima. A pause
+    follows each function: BLAS threads keep spinning for a while after a product and
+    would slow down whatever runs next.
+    """
+    for fn in fns.values():
+        fn()
+    best = dict.fromkeys(fns, math.inf)
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - t0)
+            time.sleep(0.25)
+    return best
+
+
 def million(args: argparse.Namespace) -> None:
     code = (
         "import time; from auvdepth.robustness import robustness_study; t=time.perf_counter(); "
@@ -131,6 +157,7 @@ def main() -> None:
     p.add_argument("--baseline-variants", type=int, default=50)
     p.add_argument("--million", action="store_true", help="also run the 10^6 study")
     p.add_argument("--million-samples", type=int, default=1_000_000)
+    p.add_argument("--rounds", type=int, default=15, help="interleaved timing rounds")
     args = p.parse_args()
 
     A, B = variants(N_CASE)
@@ -149,14 +176,9 @@ def main() -> None:
         backends.insert(0, "numba")
     except ImportError:
         print("numba not installed: only the numpy kernel is timed")
-    rate = peak_flop_rate()
-    bound = FLOPS_PER_VARIANT_STEP * STEPS * N_CASE / rate
-    print(
-        f"flop-count lower bound: {FLOPS_PER_VARIANT_STEP} flop/variant/sample x {STEPS} x "
-        f"{N_CASE} = {FLOPS_PER_VARIANT_STEP * STEPS * N_CASE:.3g} flop at a measured peak of "
-        f"{rate / 1e9:.1f} GFLOP/s (2000x2000 matmul) = {1e3 * bound:.2f} ms"
-    )
-    print(f"{'kernel':28s} {'time [ms]':>10s} {'vs baseline':>12s} {'/ lower bound':>14s}")
+    big = np.random.default_rng(1).random((2000, 2000))
+    fns: dict[str, object] = {"peak": lambda: big @ big}
+    labels = {}
     for backend in backends:
         for threads in [1, os.cpu_count() or 1] if backend == "numba" else [1]:
 
@@ -172,14 +194,38 @@ def main() -> None:
                     threads=threads,
                 )
 
-            t = best_of(run)
-            res = run()
-            err = float(np.max(np.abs(res.depth - depth_ref)))
-            label = f"{backend}, {threads} thread(s)"
-            print(
-                f"{label:28s} {1e3 * t:10.2f} {t_base / t:11.0f}x {t / bound:13.1f}x"
-                f"   (max |depth - baseline| = {err:.1e} m)"
-            )
+            key = f"{backend}, {threads} thread(s)"
+            labels[key] = run
+            if backend == "numba":  # the slow numpy kernel is timed on its own, below
+                fns[key] = run
+    best = interleaved_best(fns, args.rounds)
+    if "numpy, 1 thread(s)" in labels:
+        best["numpy, 1 thread(s)"] = best_of(labels["numpy, 1 thread(s)"], repeat=2)
+    rate = 2.0 * 2000**3 / best["peak"]
+    bound = FLOPS_PER_VARIANT_STEP * STEPS * N_CASE / rate
+    bound_m = FLOPS_PER_VARIANT_STEP_WITH_METRICS * STEPS * N_CASE / rate
+    print(
+        f"peak float64 rate: {rate / 1e9:.1f} GFLOP/s (2000x2000 matmul, all cores; best of "
+        f"{args.rounds} rounds interleaved with the kernels)"
+    )
+    print(
+        f"flop-count lower bound: {FLOPS_PER_VARIANT_STEP} flop/variant/sample x {STEPS} x "
+        f"{N_CASE} = {FLOPS_PER_VARIANT_STEP * STEPS * N_CASE:.3g} flop = {1e3 * bound:.2f} ms; "
+        f"with the metrics and divergence check computed in the batch "
+        f"({FLOPS_PER_VARIANT_STEP_WITH_METRICS} flop) {1e3 * bound_m:.2f} ms"
+    )
+    print(
+        f"{'kernel':28s} {'time [ms]':>10s} {'vs baseline':>12s} {'/ bound':>8s} "
+        f"{'/ bound w. metrics':>19s}"
+    )
+    for key, run in labels.items():
+        t = best[key]
+        res = run()
+        err = float(np.max(np.abs(res.depth - depth_ref)))
+        print(
+            f"{key:28s} {1e3 * t:10.2f} {t_base / t:11.0f}x {t / bound:7.1f}x "
+            f"{t / bound_m:18.1f}x   (max |depth - baseline| = {err:.1e} m)"
+        )
     t_disc = best_of(lambda: discretize_batch(A, B, DT))
     print(f"  of which exact ZOH of 1000 variants (batched expm): {1e3 * t_disc:.2f} ms")
 

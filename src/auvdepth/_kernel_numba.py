@@ -75,7 +75,9 @@ _ESLAST = 60  # es at that sample
 _ESAFTER = 61  # es at the sample after it
 _ALIVE = 62
 _DIVT = 63
-_NS = 64
+_Y0S = 64  # y0 sg
+_NDZ = 65  # 1.0 for a lane without a whole-sample input delay
+_NS = 66
 
 
 def _numba_block_kernel(
@@ -229,7 +231,29 @@ def _numba_block_kernel(
             if keep_slot[b0 + j] >= 0:
                 kept[c] = j
                 c += 1
-        for k in range(K):
+        if fast:
+            for j in range(m):
+                S[_NDZ * B + j] = 1.0 if ndl[j] == 0 else 0.0
+            keep_rows = np.empty(n_kept, dtype=np.int64)
+            for c in range(n_kept):
+                keep_rows[c] = keep_slot[b0 + kept[c]]
+            _run_block4(
+                S,
+                ring,
+                ndl,
+                plain,
+                ref,
+                raw,
+                cf,
+                ci,
+                kept,
+                keep_rows,
+                depth_keep,
+                stern_keep,
+                env_min,
+                env_max,
+            )
+        for k in range(K if not fast else 0):  # other plants: a sequence of short passes
             tk = k * dt
             tprev = (k - 1) * dt
             h = tk - tprev if k > 0 else 0.0
@@ -237,246 +261,166 @@ def _numba_block_kernel(
             rr = raw[k]
             slot = k % L
             rs = ring[slot]
-            fused = fast and uniform and k0 < k < K - 1
-            if not fused:
-                # envelope over the lanes inside the bound (VEC-wide partial min/max; the
-                # fused pass computes its own)
+            # envelope over the lanes inside the bound (VEC-wide partial min/max)
+            for v in range(VEC):
+                emin[v] = inf
+                emax[v] = -inf
+            for j0 in range(0, BLOCK, VEC):
                 for v in range(VEC):
-                    emin[v] = inf
-                    emax[v] = -inf
-                for j0 in range(0, BLOCK, VEC):
-                    for v in range(VEC):
-                        yy = yv[j0 + v] if alive[j0 + v] != 0.0 else inf
-                        emin[v] = yy if yy < emin[v] else emin[v]
-                    for v in range(VEC):
-                        yy = yv[j0 + v] if alive[j0 + v] != 0.0 else -inf
-                        emax[v] = yy if yy > emax[v] else emax[v]
-                mn = env_min[k]
-                mx = env_max[k]
+                    yy = yv[j0 + v] if alive[j0 + v] != 0.0 else inf
+                    emin[v] = yy if yy < emin[v] else emin[v]
                 for v in range(VEC):
-                    mn = emin[v] if emin[v] < mn else mn
-                    mx = emax[v] if emax[v] > mx else mx
-                env_min[k] = mn
-                env_max[k] = mx
+                    yy = yv[j0 + v] if alive[j0 + v] != 0.0 else -inf
+                    emax[v] = yy if yy > emax[v] else emax[v]
+            mn = env_min[k]
+            mx = env_max[k]
+            for v in range(VEC):
+                mn = emin[v] if emin[v] < mn else mn
+                mx = emax[v] if emax[v] > mx else mx
+            env_min[k] = mn
+            env_max[k] = mx
             for c in range(n_kept):
                 j = kept[c]
                 if alive[j] != 0.0:
                     depth_keep[keep_slot[b0 + j], k] = yv[j]
-            if fused:
-                # inputs held over the next interval: a_{k-n} and a_{k-n-1}, zero before
-                # t_0; without a whole-sample delay they are a_k and a_{k-1}, taken inside
-                # the pass (and the ring is not needed: no later sample reads it)
-                if nd0 > 0:
-                    r0 = ring[(slot - nd0) % L]
-                    r1 = ring[(slot - nd0 - 1) % L]
-                    f0 = 1.0 if k - nd0 >= 0 else 0.0
-                    f1 = 1.0 if k - nd0 - 1 >= 0 else 0.0
-                    for j in range(BLOCK):
-                        u0[j] = r0[j] if f0 != 0.0 else 0.0
-                    for j in range(BLOCK):
-                        u1[j] = r1[j] if f1 != 0.0 else 0.0
-                if plain:
-                    flags, kmin, kmax = _fused4_plain(
-                        S,
-                        r,
-                        rr,
-                        h,
-                        float(k),
-                        nd0 == 0,
-                        kp,
-                        ki_dt,
-                        alpha,
-                        d_gain,
-                        aw_gain,
-                        sat,
-                        band,
-                        beta,
-                        sat_thr,
-                        sband,
-                        on_error,
-                        aw,
-                        out,
-                        bound2,
-                    )
-                else:
-                    flags, kmin, kmax = _fused4_general(
-                        S,
-                        r,
-                        rr,
-                        h,
-                        float(k),
-                        nd0 == 0,
-                        kp,
-                        ki_dt,
-                        alpha,
-                        d_gain,
-                        aw_gain,
-                        sat,
-                        band,
-                        beta,
-                        sat_thr,
-                        sband,
-                        on_error,
-                        aw,
-                        out,
-                        bound2,
-                    )
-                if kmin != _KEY_MAX:  # some lane is live
-                    mn = _from_order_key(kmin)
-                    mx = _from_order_key(kmax)
-                    env_min[k] = mn if mn < env_min[k] else env_min[k]
-                    env_max[k] = mx if mx > env_max[k] else env_max[k]
-                if nd0 > 0:
-                    for j in range(BLOCK):
-                        rs[j] = a_prev[j]
-                if flags & 2:
-                    _record_crossings(S, tprev, h)
-                for c in range(n_kept):
-                    j = kept[c]
-                    if alive[j] != 0.0:
-                        stern_keep[keep_slot[b0 + j], k] = a_prev[j]
-                bad = flags & 1
+            # controller and actuator, in the order of sampling._run_loop
+            for j in range(BLOCK):
+                y = yv[j]
+                e = r - y
+                s = e if on_error else -y
+                d = alpha * deriv[j] + d_gain * (s - sprev[j])
+                deriv[j] = d
+                sprev[j] = s
+                u = kp * e + integral[j] + d
+                ap = a_prev[j]
+                lo = ap - band
+                lo = -sat if lo < -sat else lo
+                hi = ap + band
+                hi = sat if hi > sat else hi
+                w = lo if u < lo else (hi if u > hi else u)
+                a = ap + beta * (w - ap)
+                a_prev[j] = a
+                rs[j] = a
+                err[j] = e
+                uv[j] = u
+                wv[j] = w
+            if aw == 1:
+                for j in range(BLOCK):
+                    integral[j] = integral[j] + (ki_dt * err[j] + aw_gain * (wv[j] - uv[j]))
+            elif aw == 2:
+                for j in range(BLOCK):
+                    ie = ki_dt * err[j]
+                    skip = wv[j] != uv[j] and ie * (uv[j] - wv[j]) > 0.0
+                    integral[j] = integral[j] if skip else integral[j] + ie
             else:
-                # controller and actuator, in the order of sampling._run_loop
                 for j in range(BLOCK):
-                    y = yv[j]
-                    e = r - y
-                    s = e if on_error else -y
-                    d = alpha * deriv[j] + d_gain * (s - sprev[j])
-                    deriv[j] = d
-                    sprev[j] = s
-                    u = kp * e + integral[j] + d
-                    ap = a_prev[j]
-                    lo = ap - band
-                    lo = -sat if lo < -sat else lo
-                    hi = ap + band
-                    hi = sat if hi > sat else hi
-                    w = lo if u < lo else (hi if u > hi else u)
-                    a = ap + beta * (w - ap)
-                    a_prev[j] = a
-                    rs[j] = a
-                    err[j] = e
-                    uv[j] = u
-                    wv[j] = w
-                if aw == 1:
-                    for j in range(BLOCK):
-                        integral[j] = integral[j] + (ki_dt * err[j] + aw_gain * (wv[j] - uv[j]))
-                elif aw == 2:
-                    for j in range(BLOCK):
-                        ie = ki_dt * err[j]
-                        skip = wv[j] != uv[j] and ie * (uv[j] - wv[j]) > 0.0
-                        integral[j] = integral[j] if skip else integral[j] + ie
-                else:
-                    for j in range(BLOCK):
-                        integral[j] = integral[j] + ki_dt * err[j]
-                # streaming metrics of sample k
+                    integral[j] = integral[j] + ki_dt * err[j]
+            # streaming metrics of sample k
+            for j in range(BLOCK):
+                e = rr - yv[j]
+                ev[j] = e
+                ae = abs(e)
+                iae[j] += h * (ae + ae_prev[j])
+                ae_prev[j] = ae
+                se = e * e
+                ise[j] += h * (se + se_prev[j])
+                se_prev[j] = se
+                aa = abs(a_prev[j])
+                peak[j] = aa if aa > peak[j] else peak[j]
+                sat_time[j] += h * lim_prev[j]
+                lim_prev[j] = 1.0 if aa >= sat_thr else 0.0
+            if k == k0:  # progress p = (y - y0) / size towards the final command
                 for j in range(BLOCK):
-                    e = rr - yv[j]
-                    ev[j] = e
-                    ae = abs(e)
-                    iae[j] += h * (ae + ae_prev[j])
-                    ae_prev[j] = ae
-                    se = e * e
-                    ise[j] += h * (se + se_prev[j])
-                    se_prev[j] = se
-                    aa = abs(a_prev[j])
-                    peak[j] = aa if aa > peak[j] else peak[j]
-                    sat_time[j] += h * lim_prev[j]
-                    lim_prev[j] = 1.0 if aa >= sat_thr else 0.0
-                if k == k0:  # progress p = (y - y0) / size towards the final command
+                    y0[j] = yv[j]
+                    size[j] = final - yv[j]
+                    sz = size[j]
+                    sgn = -1.0 if sz < 0.0 else 1.0
+                    sg[j] = sgn
+                    a_s = abs(sz)
+                    if 0.0 < a_s < inf:
+                        th10[j] = first_reaching(a_s, 0.1)
+                        th90[j] = first_reaching(a_s, 0.9)
+                        el[j], eh[j] = band_edges(a_s, sband)
+                    es = (yv[j] - y0[j]) * sgn
+                    esv[j] = es
+                    t10[j] = tk if es >= th10[j] else nan
+                    th10[j] = inf if es >= th10[j] else th10[j]
+                    t90[j] = tk if es >= th90[j] else nan
+                    th90[j] = inf if es >= th90[j] else th90[j]
+                    es_max[j] = es
+                    last_out[j] = k if (es > eh[j] or es < el[j]) else -1.0
+                    es_last[j] = es
+            elif k > k0:
+                kf = float(k)
+                crossed = 0
+                for j in range(BLOCK):
+                    es = (yv[j] - y0[j]) * sg[j]
+                    esp[j] = esv[j]
+                    esv[j] = es
+                    es_max[j] = es if es > es_max[j] else es_max[j]
+                    crossed |= 1 if (es >= th10[j]) | (es >= th90[j]) else 0
+                    outside = (es > eh[j]) | (es < el[j])
+                    after = (not outside) & (last_out[j] == kf - 1.0)
+                    es_after[j] = es if after else es_after[j]
+                    es_last[j] = es if outside else es_last[j]
+                    last_out[j] = kf if outside else last_out[j]
+                if crossed:
+                    _record_crossings(S, tprev, h)
+            for c in range(n_kept):
+                j = kept[c]
+                if alive[j] != 0.0:
+                    stern_keep[keep_slot[b0 + j], k] = a_prev[j]
+            if k == K - 1:
+                break
+            # delayed held inputs a_{k-n}, a_{k-n-1} (zero before t_0)
+            if uniform:
+                r0 = ring[(slot - nd0) % L]
+                r1 = ring[(slot - nd0 - 1) % L]
+                f0 = 1.0 if k - nd0 >= 0 else 0.0
+                f1 = 1.0 if k - nd0 - 1 >= 0 else 0.0
+                for j in range(BLOCK):
+                    u0[j] = r0[j] if f0 != 0.0 else 0.0
+                for j in range(BLOCK):
+                    u1[j] = r1[j] if f1 != 0.0 else 0.0
+            else:
+                for j in range(BLOCK):
+                    i0 = (slot - ndl[j]) % L
+                    i1 = (slot - ndl[j] - 1) % L
+                    u0[j] = ring[i0, j] if k - ndl[j] >= 0 else 0.0
+                    u1[j] = ring[i1, j] if k - ndl[j] - 1 >= 0 else 0.0
+            # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1}
+            bad = 0
+            if True:
+                for i in range(n):
+                    xi = xn[i]
+                    p0 = ph[i, 0]
+                    x0 = x[0]
                     for j in range(BLOCK):
-                        y0[j] = yv[j]
-                        size[j] = final - yv[j]
-                        sz = size[j]
-                        sgn = -1.0 if sz < 0.0 else 1.0
-                        sg[j] = sgn
-                        a_s = abs(sz)
-                        if 0.0 < a_s < inf:
-                            th10[j] = first_reaching(a_s, 0.1)
-                            th90[j] = first_reaching(a_s, 0.9)
-                            el[j], eh[j] = band_edges(a_s, sband)
-                        es = (yv[j] - y0[j]) * sgn
-                        esv[j] = es
-                        t10[j] = tk if es >= th10[j] else nan
-                        th10[j] = inf if es >= th10[j] else th10[j]
-                        t90[j] = tk if es >= th90[j] else nan
-                        th90[j] = inf if es >= th90[j] else th90[j]
-                        es_max[j] = es
-                        last_out[j] = k if (es > eh[j] or es < el[j]) else -1.0
-                        es_last[j] = es
-                elif k > k0:
-                    kf = float(k)
-                    crossed = 0
-                    for j in range(BLOCK):
-                        es = (yv[j] - y0[j]) * sg[j]
-                        esp[j] = esv[j]
-                        esv[j] = es
-                        es_max[j] = es if es > es_max[j] else es_max[j]
-                        crossed |= 1 if (es >= th10[j]) | (es >= th90[j]) else 0
-                        outside = (es > eh[j]) | (es < el[j])
-                        after = (not outside) & (last_out[j] == kf - 1.0)
-                        es_after[j] = es if after else es_after[j]
-                        es_last[j] = es if outside else es_last[j]
-                        last_out[j] = kf if outside else last_out[j]
-                    if crossed:
-                        _record_crossings(S, tprev, h)
-                for c in range(n_kept):
-                    j = kept[c]
-                    if alive[j] != 0.0:
-                        stern_keep[keep_slot[b0 + j], k] = a_prev[j]
-                if k == K - 1:
-                    break
-                # delayed held inputs a_{k-n}, a_{k-n-1} (zero before t_0)
-                if uniform:
-                    r0 = ring[(slot - nd0) % L]
-                    r1 = ring[(slot - nd0 - 1) % L]
-                    f0 = 1.0 if k - nd0 >= 0 else 0.0
-                    f1 = 1.0 if k - nd0 - 1 >= 0 else 0.0
-                    for j in range(BLOCK):
-                        u0[j] = r0[j] if f0 != 0.0 else 0.0
-                    for j in range(BLOCK):
-                        u1[j] = r1[j] if f1 != 0.0 else 0.0
-                else:
-                    for j in range(BLOCK):
-                        i0 = (slot - ndl[j]) % L
-                        i1 = (slot - ndl[j] - 1) % L
-                        u0[j] = ring[i0, j] if k - ndl[j] >= 0 else 0.0
-                        u1[j] = ring[i1, j] if k - ndl[j] - 1 >= 0 else 0.0
-                # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1}
-                bad = 0
-                if fast:
-                    bad = _update4(S, out, bound2)
-                else:
-                    for i in range(n):
-                        xi = xn[i]
-                        p0 = ph[i, 0]
-                        x0 = x[0]
+                        xi[j] = p0[j] * x0[j]
+                    for q in range(1, n):
+                        pq = ph[i, q]
+                        xq = x[q]
                         for j in range(BLOCK):
-                            xi[j] = p0[j] * x0[j]
-                        for q in range(1, n):
-                            pq = ph[i, q]
-                            xq = x[q]
-                            for j in range(BLOCK):
-                                xi[j] += pq[j] * xq[j]
-                        gi = g0[i]
-                        for j in range(BLOCK):
-                            xi[j] = xi[j] + gi[j] * u0[j]
-                        gi = g1[i]
-                        for j in range(BLOCK):
-                            xi[j] = xi[j] + gi[j] * u1[j]
-                    x0 = xn[0]
+                            xi[j] += pq[j] * xq[j]
+                    gi = g0[i]
                     for j in range(BLOCK):
-                        nrm[j] = x0[j] * x0[j]
-                    for i in range(1, n):
-                        xi = xn[i]
-                        for j in range(BLOCK):
-                            nrm[j] += xi[j] * xi[j]
+                        xi[j] = xi[j] + gi[j] * u0[j]
+                    gi = g1[i]
                     for j in range(BLOCK):
-                        bad |= 0 if nrm[j] < bound2 else 1
-                    x, xn = xn, x
-                    xo = x[out]
+                        xi[j] = xi[j] + gi[j] * u1[j]
+                x0 = xn[0]
+                for j in range(BLOCK):
+                    nrm[j] = x0[j] * x0[j]
+                for i in range(1, n):
+                    xi = xn[i]
                     for j in range(BLOCK):
-                        yv[j] = xo[j]
+                        nrm[j] += xi[j] * xi[j]
+                for j in range(BLOCK):
+                    bad |= 0 if nrm[j] < bound2 else 1
+                x, xn = xn, x
+                xo = x[out]
+                for j in range(BLOCK):
+                    yv[j] = xo[j]
             if bad:  # rare: stop the lanes that left the bound, make them inert
                 for j in range(BLOCK):
                     if not (nrm[j] < bound2):
@@ -532,43 +476,42 @@ def _numba_block_kernel(
             metrics[M_DIVERGENCE_TIME, g] = nan
 
 
-def _make_fused4(plain: bool) -> Any:
-    """The fused pass, specialised on ``plain``: no input delay and gamma1 = 0 in the block
-    (numba compiles the closure with ``plain`` a constant; adding gamma1 u1 = 0 would only
-    change the sign of a zero)."""
+def _make_fused4(plain: bool, limited: bool) -> Any:
+    """The per-sample pass of a 4-state block, specialised (numba compiles the closure with
+    these constants) on
+
+    * ``plain``: no whole-sample input delay and gamma1 = 0 in the block, so the held
+      inputs are a_k itself and nothing else (the ring and rows _U0, _U1 are not used);
+    * ``limited``: a finite rate limit (else the reachable set is the saturation range).
+
+    The specialisations drop operations that would add or select nothing (gamma1 u1 = 0
+    changes at most the sign of a zero), so a lane gets the same bits in any block.
+    """
 
     def fused4(
-        S: Any,
-        r: float,
-        rr: float,
-        h: float,
-        kf: float,
-        no_delay: bool,
-        kp: float,
-        ki_dt: float,
-        alpha: float,
-        d_gain: float,
-        aw_gain: float,
-        sat: float,
-        band: float,
-        beta: float,
-        sat_thr: float,
-        sband: float,
-        on_error: bool,
-        aw: int,
-        out: int,
-        bound2: float,
+        S: Any, cf: Any, ci: Any, r: float, rr: float, h: float, kf: float
     ) -> tuple[int, int, int]:  # pragma: no cover - numba
-        """One sample after the final command step, all lanes of a 4-state block in one pass.
+        """Sample k for all lanes of the block: controller, actuator, integral, streaming
+        metrics, progress towards the final command and x_{k+1}, per lane in that order.
 
-        Per lane, the operations of the short passes of ``_numba_block_kernel`` in their
-        order: controller and actuator, integral, metrics, progress, then the state update of
-        :func:`_update4`. Returns bit 0: a lane left the divergence bound; bit 1: a lane first
-        reached 10 % or 90 % (the caller records its times with :func:`_record_crossings`).
-        With ``no_delay`` the held inputs are a_k and a_{k-1}; else the caller fills rows _U0,
-        _U1 from the delay ring and writes a_k (row _AP) to it. Also returns the order keys
-        (:func:`_order_key`) of the smallest and largest y_k of the live lanes (the envelope).
+        Returns bit 0: a lane left the divergence bound; bit 1: a lane first reached 10 %
+        or 90 % (see :func:`_record_crossings`); and the order keys (:func:`_order_key`)
+        of the smallest and largest y_k of the live lanes (the envelope). Products that
+        are summed use fused multiply-adds (:func:`_fma`).
         """
+        kp = cf[1]
+        ki_dt = cf[2]
+        alpha = cf[3]
+        d_gain = cf[4]
+        aw_gain = cf[5]
+        sat = cf[6]
+        band = cf[7]
+        beta = cf[8]
+        bound2 = cf[9]
+        sat_thr = cf[12]
+        out = ci[0]
+        on_error = ci[1] != 0
+        aw = ci[2]
         B = BLOCK
         bad = 0
         crossed = 0
@@ -581,47 +524,52 @@ def _make_fused4(plain: bool) -> Any:
             live = S[_ALIVE * B + j] != 0.0
             kmin = min(kmin, key if live else _KEY_MAX)
             kmax = max(kmax, key if live else -_KEY_MAX)
-            # controller and actuator
+            # controller and actuator (as sampling._run_loop)
             e = r - y
             s = e if on_error else -y
-            d = alpha * S[_DER * B + j] + d_gain * (s - S[_SPR * B + j])
+            d = _fma(alpha, S[_DER * B + j], d_gain * (s - S[_SPR * B + j]))
             S[_DER * B + j] = d
             S[_SPR * B + j] = s
             ig = S[_INT * B + j]
-            u = kp * e + ig + d
+            u = _fma(kp, e, ig) + d
             ap = S[_AP * B + j]
-            lo = ap - band
-            lo = -sat if lo < -sat else lo
-            hi = ap + band
-            hi = sat if hi > sat else hi
+            if limited:
+                lo = ap - band
+                lo = -sat if lo < -sat else lo
+                hi = ap + band
+                hi = sat if hi > sat else hi
+            else:
+                lo = -sat
+                hi = sat
             w = lo if u < lo else (hi if u > hi else u)
-            a = ap + beta * (w - ap)
+            a = _fma(beta, w - ap, ap)
             S[_AP * B + j] = a
-            ie = ki_dt * e
-            if aw == 1:
-                ig = ig + (ie + aw_gain * (w - u))
-            elif aw == 2:
-                skip = w != u and ie * (u - w) > 0.0
+            if aw == 1:  # back-calculation
+                ig = ig + _fma(aw_gain, w - u, ki_dt * e)
+            elif aw == 2:  # conditional integration
+                ie = ki_dt * e
+                skip = (w != u) & (ie * (u - w) > 0.0)
                 ig = ig if skip else ig + ie
             else:
-                ig = ig + ie
+                ig = _fma(ki_dt, e, ig)
             S[_INT * B + j] = ig
-            # streaming metrics
-            em = rr - y  # (the steady-state error row is written at the last sample only)
+            # streaming metrics (trapezoids summed without the 1/2; steady-state error
+            # written by the caller at the last sample)
+            em = rr - y
             ae = abs(em)
-            S[_IAE * B + j] = S[_IAE * B + j] + h * (ae + S[_AEP * B + j])
+            S[_IAE * B + j] = _fma(h, ae + S[_AEP * B + j], S[_IAE * B + j])
             S[_AEP * B + j] = ae
             se = em * em
-            S[_ISE * B + j] = S[_ISE * B + j] + h * (se + S[_SEP * B + j])
+            S[_ISE * B + j] = _fma(h, se + S[_SEP * B + j], S[_ISE * B + j])
             S[_SEP * B + j] = se
             aa = abs(a)
             pk = S[_PEAK * B + j]
             S[_PEAK * B + j] = aa if aa > pk else pk
-            S[_SATT * B + j] = S[_SATT * B + j] + h * S[_LIMP * B + j]
+            S[_SATT * B + j] = _fma(h, S[_LIMP * B + j], S[_SATT * B + j])
             S[_LIMP * B + j] = 1.0 if aa >= sat_thr else 0.0
-            # progress towards the final command, as es = p |size| (no division, see
-            # first_reaching and band_edges)
-            es = (y - S[_Y0 * B + j]) * S[_SG * B + j]
+            # progress p = (y - y0) / size as es = p |size| = (y - y0) sg, exactly (y sg
+            # and y0 sg are exact); compared with exact thresholds instead of dividing
+            es = _fma(y, S[_SG * B + j], -S[_Y0S * B + j])
             S[_ESP * B + j] = S[_ESV * B + j]
             S[_ESV * B + j] = es
             emx = S[_EMAX * B + j]
@@ -636,51 +584,47 @@ def _make_fused4(plain: bool) -> Any:
             # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1}
             if plain:
                 w0 = a
+                w1 = 0.0
             else:
-                w0 = S[_U0 * B + j]  # loaded unconditionally (a conditional load blocks
-                w1 = S[_U1 * B + j]  # vectorising)
-                w0 = a if no_delay else w0
-                w1 = ap if no_delay else w1
+                nd_zero = S[_NDZ * B + j] != 0.0  # a_k is computed here, not in the ring
+                w0 = S[_U0 * B + j]  # (loaded unconditionally: a conditional load
+                w1 = S[_U1 * B + j]  # blocks vectorising)
+                w0 = a if nd_zero else w0
+                w1 = ap if nd_zero else w1
             a0 = S[(_X + 0) * B + j]
             a1 = S[(_X + 1) * B + j]
             a2 = S[(_X + 2) * B + j]
             a3 = S[(_X + 3) * B + j]
             v0 = S[(_PH + 0) * B + j] * a0
-            v0 += S[(_PH + 1) * B + j] * a1
-            v0 += S[(_PH + 2) * B + j] * a2
-            v0 += S[(_PH + 3) * B + j] * a3
-            v0 = v0 + S[(_G0 + 0) * B + j] * w0
-            if not plain:
-                v0 = v0 + S[(_G1 + 0) * B + j] * w1
+            v0 = _fma(S[(_PH + 1) * B + j], a1, v0)
+            v0 = _fma(S[(_PH + 2) * B + j], a2, v0)
+            v0 = _fma(S[(_PH + 3) * B + j], a3, v0)
+            v0 = _fma(S[(_G0 + 0) * B + j], w0, v0)
             v1 = S[(_PH + 4) * B + j] * a0
-            v1 += S[(_PH + 5) * B + j] * a1
-            v1 += S[(_PH + 6) * B + j] * a2
-            v1 += S[(_PH + 7) * B + j] * a3
-            v1 = v1 + S[(_G0 + 1) * B + j] * w0
-            if not plain:
-                v1 = v1 + S[(_G1 + 1) * B + j] * w1
+            v1 = _fma(S[(_PH + 5) * B + j], a1, v1)
+            v1 = _fma(S[(_PH + 6) * B + j], a2, v1)
+            v1 = _fma(S[(_PH + 7) * B + j], a3, v1)
+            v1 = _fma(S[(_G0 + 1) * B + j], w0, v1)
             v2 = S[(_PH + 8) * B + j] * a0
-            v2 += S[(_PH + 9) * B + j] * a1
-            v2 += S[(_PH + 10) * B + j] * a2
-            v2 += S[(_PH + 11) * B + j] * a3
-            v2 = v2 + S[(_G0 + 2) * B + j] * w0
-            if not plain:
-                v2 = v2 + S[(_G1 + 2) * B + j] * w1
+            v2 = _fma(S[(_PH + 9) * B + j], a1, v2)
+            v2 = _fma(S[(_PH + 10) * B + j], a2, v2)
+            v2 = _fma(S[(_PH + 11) * B + j], a3, v2)
+            v2 = _fma(S[(_G0 + 2) * B + j], w0, v2)
             v3 = S[(_PH + 12) * B + j] * a0
-            v3 += S[(_PH + 13) * B + j] * a1
-            v3 += S[(_PH + 14) * B + j] * a2
-            v3 += S[(_PH + 15) * B + j] * a3
-            v3 = v3 + S[(_G0 + 3) * B + j] * w0
+            v3 = _fma(S[(_PH + 13) * B + j], a1, v3)
+            v3 = _fma(S[(_PH + 14) * B + j], a2, v3)
+            v3 = _fma(S[(_PH + 15) * B + j], a3, v3)
+            v3 = _fma(S[(_G0 + 3) * B + j], w0, v3)
             if not plain:
-                v3 = v3 + S[(_G1 + 3) * B + j] * w1
+                v0 = _fma(S[(_G1 + 0) * B + j], w1, v0)
+                v1 = _fma(S[(_G1 + 1) * B + j], w1, v1)
+                v2 = _fma(S[(_G1 + 2) * B + j], w1, v2)
+                v3 = _fma(S[(_G1 + 3) * B + j], w1, v3)
             S[(_X + 0) * B + j] = v0
             S[(_X + 1) * B + j] = v1
             S[(_X + 2) * B + j] = v2
             S[(_X + 3) * B + j] = v3
-            nr = v0 * v0
-            nr += v1 * v1
-            nr += v2 * v2
-            nr += v3 * v3
+            nr = _fma(v3, v3, _fma(v2, v2, _fma(v1, v1, v0 * v0)))
             S[_NRM * B + j] = nr
             bad |= 0 if nr < bound2 else 1
             S[_YV * B + j] = v0 if out == 0 else (v1 if out == 1 else (v2 if out == 2 else v3))
@@ -689,8 +633,134 @@ def _make_fused4(plain: bool) -> Any:
     return fused4
 
 
-_fused4_plain = _make_fused4(True)
-_fused4_general = _make_fused4(False)
+_fused4_plain = _make_fused4(True, False)
+_fused4_plain_limited = _make_fused4(True, True)
+_fused4_general = _make_fused4(False, False)
+_fused4_general_limited = _make_fused4(False, True)
+
+
+def _fma(a: float, b: float, c: float) -> float:
+    """a b + c; compiled, a fused multiply-add (one rounding) where the CPU has FMA."""
+    return a * b + c
+
+
+def _run_block4(
+    S: Any,
+    ring: Any,
+    ndl: Any,
+    plain: bool,
+    ref: Any,
+    raw: Any,
+    cf: Any,
+    ci: Any,
+    kept: Any,
+    keep_rows: Any,
+    depth_keep: Any,
+    stern_keep: Any,
+    env_min: Any,
+    env_max: Any,
+) -> None:  # pragma: no cover - numba
+    """All samples of a block of 4-state plants (state in the rows of ``S``), one
+    :func:`_make_fused4` pass per sample; ``kept`` are the block's lanes whose series are
+    recorded, in rows ``keep_rows`` of ``depth_keep`` / ``stern_keep``."""
+    B = BLOCK
+    K = ref.shape[0]
+    L = ring.shape[0]
+    dt = cf[0]
+    limited = cf[7] < np.inf
+    bound2 = cf[9]
+    k0 = ci[3]
+    for k in range(K):
+        tk = k * dt
+        tprev = (k - 1) * dt
+        h = tk - tprev if k > 0 else 0.0
+        rr = raw[k]
+        slot = k % L
+        if k == k0:
+            _start_progress(S, cf[10], cf[11])
+        if not plain:
+            # held inputs a_{k-n}, a_{k-n-1}, zero before t_0 (lanes without a whole-sample
+            # delay take a_k, a_{k-1} inside the pass)
+            for j in range(B):
+                n0 = ndl[j]
+                i0 = (slot - n0) % L
+                i1 = (slot - n0 - 1) % L
+                S[_U0 * B + j] = ring[i0, j] if k - n0 >= 0 else 0.0
+                S[_U1 * B + j] = ring[i1, j] if k - n0 - 1 >= 0 else 0.0
+        for c in range(kept.shape[0]):
+            j = kept[c]
+            if S[_ALIVE * B + j] != 0.0:
+                depth_keep[keep_rows[c], k] = S[_YV * B + j]
+        if k == K - 1:
+            for j in range(B):
+                S[_EV * B + j] = rr - S[_YV * B + j]
+        kf = float(k)
+        if plain and limited:
+            flags, kmin, kmax = _fused4_plain_limited(S, cf, ci, ref[k], rr, h, kf)
+        elif plain:
+            flags, kmin, kmax = _fused4_plain(S, cf, ci, ref[k], rr, h, kf)
+        elif limited:
+            flags, kmin, kmax = _fused4_general_limited(S, cf, ci, ref[k], rr, h, kf)
+        else:
+            flags, kmin, kmax = _fused4_general(S, cf, ci, ref[k], rr, h, kf)
+        if kmin != _KEY_MAX:  # some lane is live
+            mn = _from_order_key(kmin)
+            mx = _from_order_key(kmax)
+            env_min[k] = mn if mn < env_min[k] else env_min[k]
+            env_max[k] = mx if mx > env_max[k] else env_max[k]
+        if not plain:
+            for j in range(B):
+                ring[slot, j] = S[_AP * B + j]
+        if flags & 2:
+            _record_crossings(S, tprev, h)
+        for c in range(kept.shape[0]):
+            j = kept[c]
+            if S[_ALIVE * B + j] != 0.0:
+                stern_keep[keep_rows[c], k] = S[_AP * B + j]
+        if k == K - 1:
+            break
+        if flags & 1:  # rare: stop the lanes that left the bound, make them inert
+            for j in range(B):
+                if not (S[_NRM * B + j] < bound2):
+                    if S[_ALIVE * B + j] != 0.0:
+                        S[_ALIVE * B + j] = 0.0
+                        S[_DIVT * B + j] = (k + 1) * dt
+                    S[_YV * B + j] = 0.0
+                    for r_ in range(_NRM):
+                        S[r_ * B + j] = 0.0
+
+
+def _start_progress(S: Any, final: float, sband: float) -> None:  # pragma: no cover - numba
+    """At the final command step: y0, size, the exact thresholds of the progress metrics,
+    and the progress records reset (they ran inert before, with infinite thresholds)."""
+    B = BLOCK
+    for j in range(B):
+        y = S[_YV * B + j]
+        S[_Y0 * B + j] = y
+        sz = final - y
+        S[_SIZE * B + j] = sz
+        sgn = -1.0 if sz < 0.0 else 1.0
+        S[_SG * B + j] = sgn
+        S[_Y0S * B + j] = y * sgn
+        a_s = abs(sz)
+        if 0.0 < a_s < np.inf:
+            S[_TH10 * B + j] = first_reaching(a_s, 0.1)
+            S[_TH90 * B + j] = first_reaching(a_s, 0.9)
+            lo, hi = band_edges(a_s, sband)
+            S[_EL * B + j] = lo
+            S[_EH * B + j] = hi
+        else:  # no step (metrics undefined): nothing crosses, nothing is outside
+            S[_TH10 * B + j] = np.inf
+            S[_TH90 * B + j] = np.inf
+            S[_EL * B + j] = -np.inf
+            S[_EH * B + j] = np.inf
+        S[_T10 * B + j] = np.nan
+        S[_T90 * B + j] = np.nan
+        S[_EMAX * B + j] = -np.inf
+        S[_LOUT * B + j] = -1.0
+        S[_ESLAST * B + j] = 0.0
+        S[_ESAFTER * B + j] = 0.0
+
 
 #: Order keys: int64 with the order of the doubles (-0.0 just below +0.0), see _order_key.
 _KEY_MAX = np.iinfo(np.int64).max
@@ -768,56 +838,6 @@ def _record_crossings(S: Any, tprev: float, h: float) -> None:  # pragma: no cov
                 S[_TH90 * B + j] = np.inf
 
 
-def _update4(S: Any, out: int, bound2: float) -> int:  # pragma: no cover - numba
-    """One fused pass over the lanes: x <- phi x + gamma0 u0 + gamma1 u1 (4 states, in
-    place), |x|^2, the output and whether any lane left the bound (same operation order as
-    the general loops)."""
-    bad = 0
-    for j in range(BLOCK):
-        a0 = S[(_X + 0) * BLOCK + j]
-        a1 = S[(_X + 1) * BLOCK + j]
-        a2 = S[(_X + 2) * BLOCK + j]
-        a3 = S[(_X + 3) * BLOCK + j]
-        w0 = S[_U0 * BLOCK + j]
-        w1 = S[_U1 * BLOCK + j]
-        v0 = S[(_PH + 0) * BLOCK + j] * a0
-        v0 += S[(_PH + 1) * BLOCK + j] * a1
-        v0 += S[(_PH + 2) * BLOCK + j] * a2
-        v0 += S[(_PH + 3) * BLOCK + j] * a3
-        v0 = v0 + S[(_G0 + 0) * BLOCK + j] * w0
-        v0 = v0 + S[(_G1 + 0) * BLOCK + j] * w1
-        v1 = S[(_PH + 4) * BLOCK + j] * a0
-        v1 += S[(_PH + 5) * BLOCK + j] * a1
-        v1 += S[(_PH + 6) * BLOCK + j] * a2
-        v1 += S[(_PH + 7) * BLOCK + j] * a3
-        v1 = v1 + S[(_G0 + 1) * BLOCK + j] * w0
-        v1 = v1 + S[(_G1 + 1) * BLOCK + j] * w1
-        v2 = S[(_PH + 8) * BLOCK + j] * a0
-        v2 += S[(_PH + 9) * BLOCK + j] * a1
-        v2 += S[(_PH + 10) * BLOCK + j] * a2
-        v2 += S[(_PH + 11) * BLOCK + j] * a3
-        v2 = v2 + S[(_G0 + 2) * BLOCK + j] * w0
-        v2 = v2 + S[(_G1 + 2) * BLOCK + j] * w1
-        v3 = S[(_PH + 12) * BLOCK + j] * a0
-        v3 += S[(_PH + 13) * BLOCK + j] * a1
-        v3 += S[(_PH + 14) * BLOCK + j] * a2
-        v3 += S[(_PH + 15) * BLOCK + j] * a3
-        v3 = v3 + S[(_G0 + 3) * BLOCK + j] * w0
-        v3 = v3 + S[(_G1 + 3) * BLOCK + j] * w1
-        S[(_X + 0) * BLOCK + j] = v0
-        S[(_X + 1) * BLOCK + j] = v1
-        S[(_X + 2) * BLOCK + j] = v2
-        S[(_X + 3) * BLOCK + j] = v3
-        nr = v0 * v0
-        nr += v1 * v1
-        nr += v2 * v2
-        nr += v3 * v3
-        S[_NRM * BLOCK + j] = nr
-        bad |= 0 if nr < bound2 else 1
-        S[_YV * BLOCK + j] = v0 if out == 0 else (v1 if out == 1 else (v2 if out == 2 else v3))
-    return bad
-
-
 _COMPILED: Any = None
 _LOCK = threading.Lock()
 _CACHE = os.environ.get("AUVDEPTH_NUMBA_CACHE", "1") != "0"
@@ -845,16 +865,22 @@ def _forced_vector_width() -> int:
     Left to LLVM when numba is told to target another CPU (``NUMBA_CPU_NAME``/
     ``NUMBA_CPU_FEATURES``, e.g. for portable caches).
     """
+    return 8 if _host_feature("avx512f") else 0
+
+
+def _host_feature(name: str) -> bool:
+    """Whether numba compiles for this host's CPU and it has feature ``name`` (False when
+    numba is told to target another CPU, ``NUMBA_CPU_NAME`` / ``NUMBA_CPU_FEATURES``)."""
     import numba
     from llvmlite import binding
 
     config: Any = numba.config
     if config.CPU_NAME or config.CPU_FEATURES:
-        return 0
+        return False
     try:
-        return 8 if binding.get_host_cpu_features().get("avx512f", False) else 0
+        return bool(binding.get_host_cpu_features().get(name, False))
     except RuntimeError:  # features not readable on this host
-        return 0
+        return False
 
 
 @contextlib.contextmanager
@@ -905,10 +931,12 @@ def _without_vectoriser_remarks() -> Iterator[None]:
 
 
 def _bind_bit_intrinsics() -> None:
-    """Replace _order_key / _from_order_key by numba intrinsics (an LLVM bitcast)."""
+    """Replace _order_key / _from_order_key by numba intrinsics (an LLVM bitcast) and
+    _fma by LLVM's fused multiply-add where the CPU has one."""
     import numba
     from llvmlite import ir
     from numba import types
+    from numba.core import cgutils
     from numba.extending import intrinsic
 
     def keyed(to_int: bool) -> Any:
@@ -934,9 +962,35 @@ def _bind_bit_intrinsics() -> None:
     def from_order_key(k: int) -> float:  # pragma: no cover - numba
         return from_bits(k ^ ((k >> 63) & mask))
 
+    def llvm_fma_typer(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            dbl = ir.DoubleType()
+            fn = cgutils.get_or_insert_function(
+                builder.module, ir.FunctionType(dbl, [dbl, dbl, dbl]), "llvm.fma.f64"
+            )
+            return builder.call(fn, args)
+
+        return types.float64(types.float64, types.float64, types.float64), codegen
+
+    llvm_fma: Any = intrinsic(llvm_fma_typer)
+    if _host_feature("fma"):
+
+        def fma(a: float, b: float, c: float) -> float:  # pragma: no cover - numba
+            return llvm_fma(a, b, c)
+
+    else:  # one rounding would be emulated in software: keep two
+
+        def fma(a: float, b: float, c: float) -> float:  # pragma: no cover - numba
+            return a * b + c
+
     PYTHON_FUNCTIONS["_order_key"] = _order_key
     PYTHON_FUNCTIONS["_from_order_key"] = _from_order_key
-    for name, fn in (("_order_key", order_key), ("_from_order_key", from_order_key)):
+    PYTHON_FUNCTIONS["_fma"] = _fma
+    for name, fn in (
+        ("_order_key", order_key),
+        ("_from_order_key", from_order_key),
+        ("_fma", fma),
+    ):
         globals()[name] = numba.njit(
             nogil=True, cache=_CACHE, error_model="numpy", boundscheck=False
         )(fn)
@@ -955,9 +1009,12 @@ def compiled_kernel(args: tuple[Any, ...]) -> Any:
         # the kernel calls these through this module's globals: bind the compiled ones
         _bind_bit_intrinsics()
         for name in (
-            "_update4",
             "_fused4_plain",
+            "_fused4_plain_limited",
             "_fused4_general",
+            "_fused4_general_limited",
+            "_start_progress",
+            "_run_block4",
             "_record_crossings",
             "first_reaching",
             "band_edges",
@@ -974,8 +1031,9 @@ def compiled_kernel(args: tuple[Any, ...]) -> Any:
         _COMPILED = numba.njit(
             nogil=True, cache=_CACHE, error_model="numpy", boundscheck=False, fastmath=False
         )(_numba_block_kernel)
-    sig = tuple(numba.typeof(a) for a in args)
-    if sig not in _COMPILED.signatures:
+    if not _COMPILED.signatures:  # callers always pass the same types (batch.py)
+        sig = tuple(numba.typeof(a) for a in args)
         with _LOCK, _llvm_vector_width(_forced_vector_width()):
-            _COMPILED.compile(sig)
+            if sig not in _COMPILED.signatures:
+                _COMPILED.compile(sig)
     return _COMPILED

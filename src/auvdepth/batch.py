@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -627,6 +628,24 @@ extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, diverg
     )
 
 
+_POOL: ThreadPoolExecutor | None = None
+_POOL_SIZE = 0
+_POOL_LOCK = threading.Lock()
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """A process-wide pool with at least ``workers`` threads (kept between calls: starting
+    threads costs more than a small batch)."""
+    global _POOL, _POOL_SIZE
+    with _POOL_LOCK:
+        if _POOL is None or _POOL_SIZE < workers:
+            if _POOL is not None:
+                _POOL.shutdown(wait=False)  # running jobs finish
+            _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="auvdepth-batch")
+            _POOL_SIZE = workers
+        return _POOL
+
+
 def _run_numba(
     args: tuple[Any, ...],
     N: int,
@@ -651,7 +670,12 @@ def _run_numba(
     def job(i: int) -> None:
         kernel(*args, edges[i], edges[i + 1], metrics, depth, stern, mins[i], maxs[i])
 
-    with ThreadPoolExecutor(max_workers=parts) as pool:
-        list(pool.map(job, range(parts)))  # re-raises a kernel's exception
+    # parts 1.. on the shared pool, part 0 on this thread (the kernel releases the GIL)
+    futures = [_pool(parts - 1).submit(job, i) for i in range(1, parts)]
+    try:
+        job(0)
+    finally:
+        for f in futures:
+            f.result()  # waits for all; re-raises a kernel's exception
     np.minimum.reduce([env_min, *mins], out=env_min)
     np.maximum.reduce([env_max, *maxs], out=env_max)
