@@ -98,16 +98,13 @@ def _numba_block_kernel(
     env_min: Any,
     env_max: Any,
 ) -> None:  # pragma: no cover - compiled by numba; tested through simulate_batch
-    """Lanes lane_lo .. lane_hi - 1, in blocks; inner loops over the lanes of a block.
-
-    4-state plants with one delay for the block (the common case) take one fused pass
-    over the lanes per sample (:func:`_fused4`: controller, actuator, integral, metrics
-    and the state update). Other cases, and the samples up to the final command step,
-    take a sequence of short passes over the lanes. Rare events (a lane leaving the
-    divergence bound, a first 10 % / 90 % crossing) are found by an integer reduction and
-    handled in a scalar branch. Blocks are padded to VEC lanes with inert lanes (zero
-    plant, marked dead). Every lane does the same IEEE operations in the same order on
-    both paths (no fast-math), so results do not depend on the path or the block.
+    """Plants of any state size (4-state ones use :func:`_make_kernel4`): lanes lane_lo ..
+    lane_hi - 1, in blocks, each sample a sequence of short passes over the lanes of a
+    block (each a vectorised loop). Rare events (a lane leaving the divergence bound, a
+    first 10 % / 90 % crossing) are found by an integer reduction and handled in a scalar
+    branch. Blocks are padded to VEC lanes with inert lanes (zero plant, marked dead).
+    No fast-math: each lane does the IEEE operations of ``sampling._run_loop``, in its
+    order, whatever its block.
     """
     n = phi.shape[0]
     K = ref.shape[0]
@@ -144,31 +141,13 @@ def _numba_block_kernel(
             for q in range(n):
                 for j in range(m):
                     ph[i, q, j] = phi[i, q, b0 + j]
-        ndl = np.zeros(BLOCK, dtype=np.int64)
-        for j in range(m):
-            ndl[j] = nd[b0 + j]
+        S, ndl, ring, kept, keep_rows = _new_block(b0, m, nd, keep_slot)
+        L = ring.shape[0]
         uniform = True
-        L = 2
         for j in range(m):
             uniform = uniform and ndl[j] == ndl[0]
-            L = max(L, ndl[j] + 2)
         nd0 = ndl[0]
-        plain = uniform and nd0 == 0
-        for i in range(n):
-            for j in range(m):
-                plain = plain and gamma1[i, b0 + j] == 0.0
-        ring = np.zeros((L, BLOCK))
-        fast = n == 4
-        S = np.zeros(_NS * BLOCK)
-        if fast:
-            for i in range(4):
-                for j in range(m):
-                    S[(_G0 + i) * B + j] = gamma0[i, b0 + j]
-                    S[(_G1 + i) * B + j] = gamma1[i, b0 + j]
-                for q in range(4):
-                    for j in range(m):
-                        S[(_PH + 4 * i + q) * B + j] = phi[i, q, b0 + j]
-        # per-lane state: views of rows of S (the short passes) or S itself (_fused4)
+        # per-lane state: views of rows of S
         x = np.zeros((n, BLOCK))
         xn = np.zeros((n, BLOCK))
         yv = S[_YV * B : (_YV + 1) * B]
@@ -207,53 +186,10 @@ def _numba_block_kernel(
         es_after = S[_ESAFTER * B : (_ESAFTER + 1) * B]
         alive = S[_ALIVE * B : (_ALIVE + 1) * B]
         div_time = S[_DIVT * B : (_DIVT + 1) * B]
-        size[:] = 1.0
-        sg[:] = 1.0
-        th10[:] = inf
-        th90[:] = inf
-        el[:] = -inf
-        eh[:] = inf
-        t10[:] = nan
-        t90[:] = nan
-        es_max[:] = -inf
-        last_out[:] = -1.0
-        alive[:m] = 1.0
-        div_time[:] = nan
         emin = np.empty(VEC)
         emax = np.empty(VEC)
-        n_kept = 0
-        for j in range(m):
-            if keep_slot[b0 + j] >= 0:
-                n_kept += 1
-        kept = np.empty(n_kept, dtype=np.int64)
-        c = 0
-        for j in range(m):
-            if keep_slot[b0 + j] >= 0:
-                kept[c] = j
-                c += 1
-        if fast:
-            for j in range(m):
-                S[_NDZ * B + j] = 1.0 if ndl[j] == 0 else 0.0
-            keep_rows = np.empty(n_kept, dtype=np.int64)
-            for c in range(n_kept):
-                keep_rows[c] = keep_slot[b0 + kept[c]]
-            _run_block4(
-                S,
-                ring,
-                ndl,
-                plain,
-                ref,
-                raw,
-                cf,
-                ci,
-                kept,
-                keep_rows,
-                depth_keep,
-                stern_keep,
-                env_min,
-                env_max,
-            )
-        for k in range(K if not fast else 0):  # other plants: a sequence of short passes
+        n_kept = kept.shape[0]
+        for k in range(K):
             tk = k * dt
             tprev = (k - 1) * dt
             h = tk - tprev if k > 0 else 0.0
@@ -282,7 +218,7 @@ def _numba_block_kernel(
             for c in range(n_kept):
                 j = kept[c]
                 if alive[j] != 0.0:
-                    depth_keep[keep_slot[b0 + j], k] = yv[j]
+                    depth_keep[keep_rows[c], k] = yv[j]
             # controller and actuator, in the order of sampling._run_loop
             for j in range(BLOCK):
                 y = yv[j]
@@ -369,7 +305,7 @@ def _numba_block_kernel(
             for c in range(n_kept):
                 j = kept[c]
                 if alive[j] != 0.0:
-                    stern_keep[keep_slot[b0 + j], k] = a_prev[j]
+                    stern_keep[keep_rows[c], k] = a_prev[j]
             if k == K - 1:
                 break
             # delayed held inputs a_{k-n}, a_{k-n-1} (zero before t_0)
@@ -436,44 +372,104 @@ def _numba_block_kernel(
                                 ph[i, q, j] = 0.0
                         for r_ in range(_NRM):
                             S[r_ * B + j] = 0.0
-        # accumulators -> metrics (as auvdepth.metrics.step_metrics)
-        ts = k0 * dt
-        defined = K - k0 >= 2
-        for j in range(m):
-            g = b0 + j
-            if alive[j] == 0.0:
-                for row in range(N_METRICS):
-                    metrics[row, g] = nan
-                metrics[M_DIVERGED, g] = 1.0
-                metrics[M_DIVERGENCE_TIME, g] = div_time[j]
-                continue
-            if defined and size[j] != 0.0:
-                metrics[M_RISE, g] = t90[j] - t10[j]
-                a_s = abs(size[j])
-                jo = int(last_out[j])
-                if jo < 0:
-                    settle = ts - ts
-                elif jo == K - 1:
-                    settle = nan
-                else:
-                    tj = jo * dt
-                    tj1 = (jo + 1) * dt
-                    dev_last = abs(es_last[j] / a_s - 1.0)
-                    dev_after = abs(es_after[j] / a_s - 1.0)
-                    settle = tj + (tj1 - tj) * (dev_last - sband) / (dev_last - dev_after) - ts
-                metrics[M_SETTLE, g] = settle
-                metrics[M_OVERSHOOT, g] = 100.0 * max(0.0, es_max[j] / a_s - 1.0)
+        _finish_block(S, metrics, b0, m, K, k0, dt, sband, saturated)
+
+
+def _new_block(
+    b0: int, m: int, nd: Any, keep_slot: Any
+) -> tuple[Any, Any, Any, Any, Any]:  # pragma: no cover - numba
+    """The work array of the block of lanes b0 .. b0 + m - 1 (rows initialised; padding
+    lanes dead), its lanes' whole-sample delays, a zero delay ring, and its kept lanes
+    with their rows in the kept series."""
+    B = BLOCK
+    S = np.zeros(_NS * B)
+    for j in range(B):
+        S[_SIZE * B + j] = 1.0
+        S[_SG * B + j] = 1.0
+        S[_TH10 * B + j] = np.inf  # progress inert until the final command step
+        S[_TH90 * B + j] = np.inf
+        S[_EL * B + j] = -np.inf
+        S[_EH * B + j] = np.inf
+        S[_T10 * B + j] = np.nan
+        S[_T90 * B + j] = np.nan
+        S[_EMAX * B + j] = -np.inf
+        S[_LOUT * B + j] = -1.0
+        S[_ALIVE * B + j] = 1.0 if j < m else 0.0
+        S[_DIVT * B + j] = np.nan
+    ndl = np.zeros(B, dtype=np.int64)
+    L = 2
+    for j in range(m):
+        ndl[j] = nd[b0 + j]
+        L = max(L, ndl[j] + 2)
+        S[_NDZ * B + j] = 1.0 if ndl[j] == 0 else 0.0
+    n_kept = 0
+    for j in range(m):
+        if keep_slot[b0 + j] >= 0:
+            n_kept += 1
+    kept = np.empty(n_kept, dtype=np.int64)
+    keep_rows = np.empty(n_kept, dtype=np.int64)
+    c = 0
+    for j in range(m):
+        if keep_slot[b0 + j] >= 0:
+            kept[c] = j
+            keep_rows[c] = keep_slot[b0 + j]
+            c += 1
+    return S, ndl, np.zeros((L, B)), kept, keep_rows
+
+
+def _finish_block(
+    S: Any,
+    metrics: Any,
+    b0: int,
+    m: int,
+    K: int,
+    k0: int,
+    dt: float,
+    sband: float,
+    saturated: bool,
+) -> None:  # pragma: no cover - numba
+    """The block's accumulators -> its columns of ``metrics`` (as
+    :func:`auvdepth.metrics.step_metrics` computes them from the stored series)."""
+    B = BLOCK
+    nan = np.nan
+    ts = k0 * dt
+    defined = K - k0 >= 2
+    for j in range(m):
+        g = b0 + j
+        if S[_ALIVE * B + j] == 0.0:
+            for row in range(N_METRICS):
+                metrics[row, g] = nan
+            metrics[M_DIVERGED, g] = 1.0
+            metrics[M_DIVERGENCE_TIME, g] = S[_DIVT * B + j]
+            continue
+        size = S[_SIZE * B + j]
+        if defined and size != 0.0:
+            metrics[M_RISE, g] = S[_T90 * B + j] - S[_T10 * B + j]
+            a_s = abs(size)
+            jo = int(S[_LOUT * B + j])
+            if jo < 0:
+                settle = ts - ts
+            elif jo == K - 1:
+                settle = nan
             else:
-                metrics[M_RISE, g] = nan
-                metrics[M_SETTLE, g] = nan
-                metrics[M_OVERSHOOT, g] = nan
-            metrics[M_PEAK, g] = peak[j]
-            metrics[M_IAE, g] = iae[j] / 2.0
-            metrics[M_ISE, g] = ise[j] / 2.0
-            metrics[M_SSE, g] = ev[j]
-            metrics[M_SAT_TIME, g] = sat_time[j] if saturated else nan
-            metrics[M_DIVERGED, g] = 0.0
-            metrics[M_DIVERGENCE_TIME, g] = nan
+                tj = jo * dt
+                tj1 = (jo + 1) * dt
+                dev_last = abs(S[_ESLAST * B + j] / a_s - 1.0)
+                dev_after = abs(S[_ESAFTER * B + j] / a_s - 1.0)
+                settle = tj + (tj1 - tj) * (dev_last - sband) / (dev_last - dev_after) - ts
+            metrics[M_SETTLE, g] = settle
+            metrics[M_OVERSHOOT, g] = 100.0 * max(0.0, S[_EMAX * B + j] / a_s - 1.0)
+        else:
+            metrics[M_RISE, g] = nan
+            metrics[M_SETTLE, g] = nan
+            metrics[M_OVERSHOOT, g] = nan
+        metrics[M_PEAK, g] = S[_PEAK * B + j]
+        metrics[M_IAE, g] = S[_IAE * B + j] / 2.0
+        metrics[M_ISE, g] = S[_ISE * B + j] / 2.0
+        metrics[M_SSE, g] = S[_EV * B + j]
+        metrics[M_SAT_TIME, g] = S[_SATT * B + j] if saturated else nan
+        metrics[M_DIVERGED, g] = 0.0
+        metrics[M_DIVERGENCE_TIME, g] = nan
 
 
 def _make_fused4(plain: bool, limited: bool) -> Any:
@@ -633,101 +629,123 @@ def _make_fused4(plain: bool, limited: bool) -> Any:
     return fused4
 
 
-_fused4_plain = _make_fused4(True, False)
-_fused4_plain_limited = _make_fused4(True, True)
-_fused4_general = _make_fused4(False, False)
-_fused4_general_limited = _make_fused4(False, True)
-
-
 def _fma(a: float, b: float, c: float) -> float:
     """a b + c; compiled, a fused multiply-add (one rounding) where the CPU has FMA."""
     return a * b + c
 
 
-def _run_block4(
-    S: Any,
-    ring: Any,
-    ndl: Any,
-    plain: bool,
-    ref: Any,
-    raw: Any,
-    cf: Any,
-    ci: Any,
-    kept: Any,
-    keep_rows: Any,
-    depth_keep: Any,
-    stern_keep: Any,
-    env_min: Any,
-    env_max: Any,
-) -> None:  # pragma: no cover - numba
-    """All samples of a block of 4-state plants (state in the rows of ``S``), one
-    :func:`_make_fused4` pass per sample; ``kept`` are the block's lanes whose series are
-    recorded, in rows ``keep_rows`` of ``depth_keep`` / ``stern_keep``."""
-    B = BLOCK
-    K = ref.shape[0]
-    L = ring.shape[0]
-    dt = cf[0]
-    limited = cf[7] < np.inf
-    bound2 = cf[9]
-    k0 = ci[3]
-    for k in range(K):
-        tk = k * dt
-        tprev = (k - 1) * dt
-        h = tk - tprev if k > 0 else 0.0
-        rr = raw[k]
-        slot = k % L
-        if k == k0:
-            _start_progress(S, cf[10], cf[11])
-        if not plain:
-            # held inputs a_{k-n}, a_{k-n-1}, zero before t_0 (lanes without a whole-sample
-            # delay take a_k, a_{k-1} inside the pass)
-            for j in range(B):
-                n0 = ndl[j]
-                i0 = (slot - n0) % L
-                i1 = (slot - n0 - 1) % L
-                S[_U0 * B + j] = ring[i0, j] if k - n0 >= 0 else 0.0
-                S[_U1 * B + j] = ring[i1, j] if k - n0 - 1 >= 0 else 0.0
-        for c in range(kept.shape[0]):
-            j = kept[c]
-            if S[_ALIVE * B + j] != 0.0:
-                depth_keep[keep_rows[c], k] = S[_YV * B + j]
-        if k == K - 1:
-            for j in range(B):
-                S[_EV * B + j] = rr - S[_YV * B + j]
-        kf = float(k)
-        if plain and limited:
-            flags, kmin, kmax = _fused4_plain_limited(S, cf, ci, ref[k], rr, h, kf)
-        elif plain:
-            flags, kmin, kmax = _fused4_plain(S, cf, ci, ref[k], rr, h, kf)
-        elif limited:
-            flags, kmin, kmax = _fused4_general_limited(S, cf, ci, ref[k], rr, h, kf)
-        else:
-            flags, kmin, kmax = _fused4_general(S, cf, ci, ref[k], rr, h, kf)
-        if kmin != _KEY_MAX:  # some lane is live
-            mn = _from_order_key(kmin)
-            mx = _from_order_key(kmax)
-            env_min[k] = mn if mn < env_min[k] else env_min[k]
-            env_max[k] = mx if mx > env_max[k] else env_max[k]
-        if not plain:
-            for j in range(B):
-                ring[slot, j] = S[_AP * B + j]
-        if flags & 2:
-            _record_crossings(S, tprev, h)
-        for c in range(kept.shape[0]):
-            j = kept[c]
-            if S[_ALIVE * B + j] != 0.0:
-                stern_keep[keep_rows[c], k] = S[_AP * B + j]
-        if k == K - 1:
-            break
-        if flags & 1:  # rare: stop the lanes that left the bound, make them inert
-            for j in range(B):
-                if not (S[_NRM * B + j] < bound2):
+def _make_kernel4(plain: bool, limited: bool) -> Any:
+    """The block kernel for 4-state plants, around the :func:`_make_fused4` pass of
+    ``plain`` and ``limited`` (numba prunes the other branches: only that pass compiles).
+
+    Same arguments and outputs as :func:`_numba_block_kernel`; each sample of a block is
+    one call of the pass (plus the delay ring when it is not ``plain``), so every lane
+    goes through the same code whatever its block.
+    """
+
+    def kernel4(
+        phi: Any,
+        gamma0: Any,
+        gamma1: Any,
+        nd: Any,
+        ref: Any,
+        raw: Any,
+        cf: Any,
+        ci: Any,
+        keep_slot: Any,
+        lane_lo: int,
+        lane_hi: int,
+        metrics: Any,
+        depth_keep: Any,
+        stern_keep: Any,
+        env_min: Any,
+        env_max: Any,
+    ) -> None:  # pragma: no cover - numba
+        B = BLOCK
+        K = ref.shape[0]
+        dt = cf[0]
+        bound2 = cf[9]
+        k0 = ci[3]
+        for b0 in range(lane_lo, lane_hi, BLOCK):
+            m = min(BLOCK, lane_hi - b0)
+            S, ndl, ring, kept, keep_rows = _new_block(b0, m, nd, keep_slot)
+            L = ring.shape[0]
+            for i in range(4):
+                for j in range(m):
+                    S[(_G0 + i) * B + j] = gamma0[i, b0 + j]
+                    S[(_G1 + i) * B + j] = gamma1[i, b0 + j]
+                for q in range(4):
+                    for j in range(m):
+                        S[(_PH + 4 * i + q) * B + j] = phi[i, q, b0 + j]
+            for k in range(K):
+                tk = k * dt
+                tprev = (k - 1) * dt
+                h = tk - tprev if k > 0 else 0.0
+                rr = raw[k]
+                kf = float(k)
+                slot = k % L
+                if k == k0:
+                    _start_progress(S, cf[10], cf[11])
+                # held inputs a_{k-n}, a_{k-n-1}, zero before t_0 (lanes without a
+                # whole-sample delay take a_k, a_{k-1} inside the pass; a plain pass
+                # needs neither the ring nor these rows)
+                if not plain:
+                    for j in range(B):
+                        n0 = ndl[j]
+                        i0 = (slot - n0) % L
+                        i1 = (slot - n0 - 1) % L
+                        S[_U0 * B + j] = ring[i0, j] if k - n0 >= 0 else 0.0
+                        S[_U1 * B + j] = ring[i1, j] if k - n0 - 1 >= 0 else 0.0
+                for c in range(kept.shape[0]):
+                    j = kept[c]
                     if S[_ALIVE * B + j] != 0.0:
-                        S[_ALIVE * B + j] = 0.0
-                        S[_DIVT * B + j] = (k + 1) * dt
-                    S[_YV * B + j] = 0.0
-                    for r_ in range(_NRM):
-                        S[r_ * B + j] = 0.0
+                        depth_keep[keep_rows[c], k] = S[_YV * B + j]
+                if k == K - 1:
+                    for j in range(B):
+                        S[_EV * B + j] = rr - S[_YV * B + j]
+                if plain:
+                    if limited:
+                        flags, kmin, kmax = _fused4_plain_limited(S, cf, ci, ref[k], rr, h, kf)
+                    else:
+                        flags, kmin, kmax = _fused4_plain(S, cf, ci, ref[k], rr, h, kf)
+                elif limited:
+                    flags, kmin, kmax = _fused4_general_limited(S, cf, ci, ref[k], rr, h, kf)
+                else:
+                    flags, kmin, kmax = _fused4_general(S, cf, ci, ref[k], rr, h, kf)
+                if kmin != _KEY_MAX:  # some lane is live
+                    mn = _from_order_key(kmin)
+                    mx = _from_order_key(kmax)
+                    env_min[k] = mn if mn < env_min[k] else env_min[k]
+                    env_max[k] = mx if mx > env_max[k] else env_max[k]
+                if not plain:
+                    for j in range(B):
+                        ring[slot, j] = S[_AP * B + j]
+                if flags & 2:
+                    _record_crossings(S, tprev, h)
+                for c in range(kept.shape[0]):
+                    j = kept[c]
+                    if S[_ALIVE * B + j] != 0.0:
+                        stern_keep[keep_rows[c], k] = S[_AP * B + j]
+                if k == K - 1:
+                    break
+                if flags & 1:  # rare: stop the lanes that left the bound, make them inert
+                    for j in range(B):
+                        if not (S[_NRM * B + j] < bound2):
+                            if S[_ALIVE * B + j] != 0.0:
+                                S[_ALIVE * B + j] = 0.0
+                                S[_DIVT * B + j] = (k + 1) * dt
+                            S[_YV * B + j] = 0.0
+                            for r_ in range(_NRM):
+                                S[r_ * B + j] = 0.0
+            _finish_block(S, metrics, b0, m, K, k0, dt, cf[11], ci[4] != 0)
+
+    return kernel4
+
+
+_fused4_plain = _make_fused4(True, False)
+_fused4_plain_limited = _make_fused4(True, True)
+_fused4_general = _make_fused4(False, False)
+_fused4_general_limited = _make_fused4(False, True)
 
 
 def _start_progress(S: Any, final: float, sband: float) -> None:  # pragma: no cover - numba
@@ -838,7 +856,7 @@ def _record_crossings(S: Any, tprev: float, h: float) -> None:  # pragma: no cov
                 S[_TH90 * B + j] = np.inf
 
 
-_COMPILED: Any = None
+_KERNELS: dict[Any, Any] = {}
 _LOCK = threading.Lock()
 _CACHE = os.environ.get("AUVDEPTH_NUMBA_CACHE", "1") != "0"
 
@@ -996,44 +1014,53 @@ def _bind_bit_intrinsics() -> None:
         )(fn)
 
 
-def compiled_kernel(args: tuple[Any, ...]) -> Any:
-    """The numba-compiled block kernel for these call arguments.
-
-    Compiled (or loaded from numba's on-disk cache) on first use of each argument
-    signature, with the vector width of :func:`_forced_vector_width`.
-    """
-    global _COMPILED
+def _bind_helpers() -> None:
+    """Rebind the helpers the kernels call (module globals) to compiled functions."""
     import numba
 
-    if _COMPILED is None:
-        # the kernel calls these through this module's globals: bind the compiled ones
-        _bind_bit_intrinsics()
-        for name in (
-            "_fused4_plain",
-            "_fused4_plain_limited",
-            "_fused4_general",
-            "_fused4_general_limited",
-            "_start_progress",
-            "_run_block4",
-            "_record_crossings",
-            "first_reaching",
-            "band_edges",
-            "_inside_band",
-        ):
-            PYTHON_FUNCTIONS[name] = globals()[name]
-            globals()[name] = numba.njit(
-                nogil=True,
-                cache=_CACHE,
-                error_model="numpy",
-                boundscheck=False,
-                fastmath=False,
-            )(globals()[name])
-        _COMPILED = numba.njit(
-            nogil=True, cache=_CACHE, error_model="numpy", boundscheck=False, fastmath=False
-        )(_numba_block_kernel)
-    if not _COMPILED.signatures:  # callers always pass the same types (batch.py)
-        sig = tuple(numba.typeof(a) for a in args)
-        with _LOCK, _llvm_vector_width(_forced_vector_width()):
-            if sig not in _COMPILED.signatures:
-                _COMPILED.compile(sig)
-    return _COMPILED
+    _bind_bit_intrinsics()
+    for name in (
+        "_fused4_plain",
+        "_fused4_plain_limited",
+        "_fused4_general",
+        "_fused4_general_limited",
+        "_new_block",
+        "_finish_block",
+        "_start_progress",
+        "_record_crossings",
+        "first_reaching",
+        "band_edges",
+        "_inside_band",
+    ):
+        PYTHON_FUNCTIONS[name] = globals()[name]
+        globals()[name] = _jit(numba)(globals()[name])
+
+
+def _jit(numba: Any) -> Any:
+    return numba.njit(
+        nogil=True, cache=_CACHE, error_model="numpy", boundscheck=False, fastmath=False
+    )
+
+
+def compiled_kernel(args: tuple[Any, ...], plain: bool, limited: bool) -> Any:
+    """The numba-compiled block kernel for these call arguments.
+
+    :func:`_make_kernel4` with ``plain``/``limited`` for 4-state plants, else
+    :func:`_numba_block_kernel`. Compiled (or loaded from numba's on-disk cache) on first
+    use, with the vector width of :func:`_forced_vector_width`.
+    """
+    import numba
+
+    n = args[0].shape[0]
+    key = (plain, limited) if n == 4 else "any"
+    with _LOCK:
+        if not _KERNELS:
+            _bind_helpers()
+        kernel = _KERNELS.get(key)
+        if kernel is None:
+            fn = _make_kernel4(plain, limited) if n == 4 else _numba_block_kernel
+            kernel = _jit(numba)(fn)
+            with _llvm_vector_width(_forced_vector_width()):
+                kernel.compile(tuple(numba.typeof(a) for a in args))
+            _KERNELS[key] = kernel
+    return kernel

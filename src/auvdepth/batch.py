@@ -660,7 +660,13 @@ def _run_numba(
     blocks = -(-N // kern.BLOCK)
     parts = min(threads, blocks)
     edges = [min(N, (blocks * i // parts) * kern.BLOCK) for i in range(parts + 1)]
-    kernel = _kernel_numba.compiled_kernel((*args, 0, N, metrics, depth, stern, env_min, env_max))
+    # the 4-state pass without delay ring and gamma1 when no variant needs them; the
+    # rate-limited pass only when there is a rate limit
+    plain = not np.any(args[3]) and not np.any(args[2])
+    limited = bool(args[6][kern.CF_BAND] < np.inf)
+    kernel = _kernel_numba.compiled_kernel(
+        (*args, 0, N, metrics, depth, stern, env_min, env_max), plain, limited
+    )
     if parts == 1:
         kernel(*args, 0, N, metrics, depth, stern, env_min, env_max)
         return
