@@ -57,12 +57,13 @@ STEPS = round(T_END / DT) + 1
 # controller: e = r - y (1), D = alpha D + g (s - s_prev) (4), u = kp e + I + D (3),
 # clip to the reachable set (2 add, 4 compare), lag a = a' + beta (w - a') (3) = 17.
 FLOPS_PER_VARIANT_STEP = 36 + 17
-# What the batch also computes per sample (the issue asks for metrics inside the batch):
-# divergence check |x|^2 < bound (4 mul, 3 add, 1 compare) = 8; IAE (error, abs, add,
-# multiply-add) 5; ISE 4; peak stern-plane angle (abs, max) 2; time in saturation
-# (multiply-add, compare) 3; progress towards the final command (multiply-add, max, two
-# threshold compares) 5; settling band (3 compares) 3; envelope (min, max) 2 = 32.
-FLOPS_PER_VARIANT_STEP_WITH_METRICS = FLOPS_PER_VARIANT_STEP + 32
+# All arithmetic the batch does per variant and sample besides (the issue asks for the
+# metrics inside the batch), as the compiled kernel computes them: divergence check
+# |x|^2 < bound (4 mul, 3 add, 1 compare) 8; IAE (error, abs, add) 3; ISE (multiply-add)
+# 2; peak stern-plane angle (abs, max) 2; time at the limit (compare, add) 2; progress
+# towards the final command (multiply-add, max, two threshold compares) 5; settling band
+# (3 compares) 3; envelope (min, max) 2 = 27.
+FLOPS_PER_VARIANT_STEP_WITH_METRICS = FLOPS_PER_VARIANT_STEP + 27
 
 
 def variants(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -121,8 +122,8 @@ def interleaved_best(fns: dict[str, object], rounds: int) -> dict[str, float]:
 
     This machine's speed drifts (shared hosts): interleaving puts the peak-rate
     measurement and the kernels under the same conditions before taking minima. A pause
-    follows each function: BLAS threads keep spinning for a while after a product and
-    would slow down whatever runs next.
+    follows the matrix product (key "peak"): BLAS threads keep spinning for a while after
+    it and would slow down whatever runs next.
     """
     for fn in fns.values():
         fn()
@@ -132,7 +133,8 @@ def interleaved_best(fns: dict[str, object], rounds: int) -> dict[str, float]:
             t0 = time.perf_counter()
             fn()
             best[name] = min(best[name], time.perf_counter() - t0)
-            time.sleep(0.25)
+            if name == "peak":
+                time.sleep(0.25)
     return best
 
 

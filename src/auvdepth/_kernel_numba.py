@@ -372,7 +372,7 @@ def _numba_block_kernel(
                                 ph[i, q, j] = 0.0
                         for r_ in range(_NRM):
                             S[r_ * B + j] = 0.0
-        _finish_block(S, metrics, b0, m, K, k0, dt, sband, saturated)
+        _finish_block(S, metrics, b0, m, K, k0, dt, sband, saturated, -1.0)
 
 
 def _new_block(
@@ -427,9 +427,18 @@ def _finish_block(
     dt: float,
     sband: float,
     saturated: bool,
+    summed_at: float,
 ) -> None:  # pragma: no cover - numba
     """The block's accumulators -> its columns of ``metrics`` (as
-    :func:`auvdepth.metrics.step_metrics` computes them from the stored series)."""
+    :func:`auvdepth.metrics.step_metrics` computes them from the stored series).
+
+    ``summed_at < 0``: rows _IAE, _ISE, _SATT hold the trapezoid sums sum h (f_k +
+    f_{k-1}) (:func:`_numba_block_kernel`). Else (:func:`_make_kernel4`) they hold plain
+    sums of |e|, e^2 and of the samples with |a| >= ``summed_at``, rows _AEP, _SEP the
+    first sample's |e|, e^2 and _EV, _AP the last sample's error and angle: the
+    trapezoid on the uniform grid is dt (sum - (f_0 + f_{K-1}) / 2), and the time at the
+    limit counts samples 0 .. K - 2 (a sample's state holds until the next).
+    """
     B = BLOCK
     nan = np.nan
     ts = k0 * dt
@@ -464,10 +473,18 @@ def _finish_block(
             metrics[M_SETTLE, g] = nan
             metrics[M_OVERSHOOT, g] = nan
         metrics[M_PEAK, g] = S[_PEAK * B + j]
-        metrics[M_IAE, g] = S[_IAE * B + j] / 2.0
-        metrics[M_ISE, g] = S[_ISE * B + j] / 2.0
-        metrics[M_SSE, g] = S[_EV * B + j]
-        metrics[M_SAT_TIME, g] = S[_SATT * B + j] if saturated else nan
+        ev = S[_EV * B + j]
+        if summed_at < 0.0:
+            metrics[M_IAE, g] = S[_IAE * B + j] / 2.0
+            metrics[M_ISE, g] = S[_ISE * B + j] / 2.0
+            sat_time = S[_SATT * B + j]
+        else:
+            metrics[M_IAE, g] = dt * (S[_IAE * B + j] - 0.5 * (S[_AEP * B + j] + abs(ev)))
+            metrics[M_ISE, g] = dt * (S[_ISE * B + j] - 0.5 * (S[_SEP * B + j] + ev * ev))
+            at_limit = 1.0 if abs(S[_AP * B + j]) >= summed_at else 0.0
+            sat_time = dt * (S[_SATT * B + j] - at_limit)
+        metrics[M_SSE, g] = ev
+        metrics[M_SAT_TIME, g] = sat_time if saturated else nan
         metrics[M_DIVERGED, g] = 0.0
         metrics[M_DIVERGENCE_TIME, g] = nan
 
@@ -549,20 +566,17 @@ def _make_fused4(plain: bool, limited: bool) -> Any:
             else:
                 ig = _fma(ki_dt, e, ig)
             S[_INT * B + j] = ig
-            # streaming metrics (trapezoids summed without the 1/2; steady-state error
-            # written by the caller at the last sample)
+            # streaming metrics: sums of |e|, e^2 and of the samples at the travel limit
+            # (the trapezoids on the uniform grid, see _finish_block; the caller keeps
+            # the first sample's |e|, e^2 and writes the last one's error)
             em = rr - y
             ae = abs(em)
-            S[_IAE * B + j] = _fma(h, ae + S[_AEP * B + j], S[_IAE * B + j])
-            S[_AEP * B + j] = ae
-            se = em * em
-            S[_ISE * B + j] = _fma(h, se + S[_SEP * B + j], S[_ISE * B + j])
-            S[_SEP * B + j] = se
+            S[_IAE * B + j] = S[_IAE * B + j] + ae
+            S[_ISE * B + j] = _fma(em, em, S[_ISE * B + j])
             aa = abs(a)
             pk = S[_PEAK * B + j]
             S[_PEAK * B + j] = aa if aa > pk else pk
-            S[_SATT * B + j] = _fma(h, S[_LIMP * B + j], S[_SATT * B + j])
-            S[_LIMP * B + j] = 1.0 if aa >= sat_thr else 0.0
+            S[_SATT * B + j] = S[_SATT * B + j] + (1.0 if aa >= sat_thr else 0.0)
             # progress p = (y - y0) / size as es = p |size| = (y - y0) sg, exactly (y sg
             # and y0 sg are exact); compared with exact thresholds instead of dividing
             es = _fma(y, S[_SG * B + j], -S[_Y0S * B + j])
@@ -700,6 +714,11 @@ def _make_kernel4(plain: bool, limited: bool) -> Any:
                     j = kept[c]
                     if S[_ALIVE * B + j] != 0.0:
                         depth_keep[keep_rows[c], k] = S[_YV * B + j]
+                if k == 0:  # the trapezoids' first end (see _finish_block)
+                    for j in range(B):
+                        e = rr - S[_YV * B + j]
+                        S[_AEP * B + j] = abs(e)
+                        S[_SEP * B + j] = e * e
                 if k == K - 1:
                     for j in range(B):
                         S[_EV * B + j] = rr - S[_YV * B + j]
@@ -737,7 +756,7 @@ def _make_kernel4(plain: bool, limited: bool) -> Any:
                             S[_YV * B + j] = 0.0
                             for r_ in range(_NRM):
                                 S[r_ * B + j] = 0.0
-            _finish_block(S, metrics, b0, m, K, k0, dt, cf[11], ci[4] != 0)
+            _finish_block(S, metrics, b0, m, K, k0, dt, cf[11], ci[4] != 0, cf[12])
 
     return kernel4
 
@@ -1064,3 +1083,109 @@ def compiled_kernel(args: tuple[Any, ...], plain: bool, limited: bool) -> Any:
                 kernel.compile(tuple(numba.typeof(a) for a in args))
             _KERNELS[key] = kernel
     return kernel
+
+
+# --------------------------------------------------------------------------- ZOH
+
+
+def _expm_aug(A: Any, B: Any, h: float, taylor: int) -> Any:  # pragma: no cover - numba
+    """e^{M h} for M = [[A, B], [0, 0]], as ``batch._expm_batch`` computes it for one
+    matrix (scaling to 1-norm <= 1/2, Taylor polynomial of degree ``taylor`` in Horner
+    form, squaring)."""
+    n = A.shape[0]
+    p = n + 1
+    M = np.zeros((p, p))
+    for i in range(n):
+        for q in range(n):
+            M[i, q] = A[i, q] * h
+        M[i, n] = B[i] * h
+    norm = 0.0
+    for q in range(p):
+        col = 0.0
+        for i in range(p):
+            col += abs(M[i, q])
+        norm = max(norm, col)
+    s = 0
+    if norm > 0.5:
+        s = int(np.ceil(np.log2(norm / 0.5)))
+    scale = np.ldexp(1.0, -s)
+    for i in range(p):
+        for q in range(p):
+            M[i, q] *= scale
+    E = np.zeros((p, p))
+    T = np.zeros((p, p))
+    for i in range(p):
+        for q in range(p):
+            E[i, q] = (1.0 if i == q else 0.0) + M[i, q] / taylor
+    for k in range(taylor - 1, 0, -1):
+        for i in range(p):
+            for q in range(p):
+                acc = 0.0
+                for r in range(p):
+                    acc += M[i, r] * E[r, q]
+                T[i, q] = (1.0 if i == q else 0.0) + acc / k
+        E, T = T, E
+    for _ in range(s):
+        for i in range(p):
+            for q in range(p):
+                acc = 0.0
+                for r in range(p):
+                    acc += E[i, r] * E[r, q]
+                T[i, q] = acc
+        E, T = T, E
+    return E
+
+
+def zoh_lanes(
+    A: Any,
+    B: Any,
+    h_late: Any,
+    h_early: Any,
+    lo: int,
+    hi: int,
+    taylor: int,
+    phi: Any,
+    gamma0: Any,
+    gamma1: Any,
+) -> None:  # pragma: no cover - numba
+    """Exact ZOH of plants lo .. hi - 1 into the kernels' layout: phi (n, n, N), gamma0,
+    gamma1 (n, N); a fractional input delay splits the sample at h_early (> 0), as
+    ``batch.discretize_batch`` does."""
+    n = A.shape[1]
+    for g in range(lo, hi):
+        E = _expm_aug(A[g], B[g], h_late[g], taylor)
+        if h_early[g] > 0.0:
+            F = _expm_aug(A[g], B[g], h_early[g], taylor)
+            for i in range(n):
+                for q in range(n):
+                    acc = 0.0
+                    for r in range(n):
+                        acc += E[i, r] * F[r, q]
+                    phi[i, q, g] = acc
+                acc = 0.0
+                for r in range(n):
+                    acc += E[i, r] * F[r, n]
+                gamma1[i, g] = acc
+                gamma0[i, g] = E[i, n]
+        else:
+            for i in range(n):
+                for q in range(n):
+                    phi[i, q, g] = E[i, q]
+                gamma0[i, g] = E[i, n]
+                gamma1[i, g] = 0.0
+
+
+_ZOH: Any = None
+
+
+def compiled_zoh() -> Any:
+    """:func:`zoh_lanes`, compiled (or loaded from numba's cache) on first use."""
+    global _ZOH
+    with _LOCK:
+        if _ZOH is None:
+            import numba
+
+            PYTHON_FUNCTIONS["_expm_aug"] = _expm_aug
+            globals()["_expm_aug"] = _jit(numba)(_expm_aug)
+            _ZOH = _jit(numba)(zoh_lanes)
+    return _ZOH

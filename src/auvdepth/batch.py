@@ -271,6 +271,21 @@ def _zoh_batch(A: FloatArray, B: FloatArray, h: FloatArray) -> tuple[FloatArray,
     return E[:, :n, :n], E[:, :n, n]
 
 
+def _split_delays(N: int, delay: ArrayLike, dt: float) -> tuple[IntArray, FloatArray, FloatArray]:
+    """delay = (n + f) dt per plant: (n, f, the length (1 - f) dt of the sample's late
+    part, dt without a split); f = 0 within GRID_TOLERANCE of a grid point, as
+    ``sampling._split_delay``."""
+    d = np.broadcast_to(np.asarray(delay, dtype=float), (N,))
+    if np.any(~np.isfinite(d)) or np.any(d < 0.0):
+        raise InputError("delays must be finite and >= 0 s (a negative delay is non-causal)")
+    ratio = d / dt
+    near = np.round(ratio)
+    on_grid = np.abs(ratio - near) <= GRID_TOLERANCE * np.maximum(1.0, ratio)
+    steps = np.where(on_grid, near, np.floor(ratio)).astype(np.int64)
+    frac = np.where(on_grid, 0.0, ratio - np.floor(ratio))
+    return steps, frac, np.where(frac > 0.0, (1.0 - frac) * dt, dt)
+
+
 def discretize_batch(
     A: ArrayLike, B: ArrayLike, dt: float, delay: ArrayLike = 0.0
 ) -> BatchDiscretization:
@@ -309,18 +324,8 @@ def discretize_batch(
     if A_.ndim != 3 or A_.shape[1] != A_.shape[2] or B_.shape != A_.shape[:2]:
         raise ModelError(f"A must be (N, n, n) and B (N, n), got {A_.shape} and {B_.shape}")
     dt = positive("dt", dt, "the sample time must be a positive number of seconds")
-    N = A_.shape[0]
-    d = np.broadcast_to(np.asarray(delay, dtype=float), (N,))
-    if np.any(~np.isfinite(d)) or np.any(d < 0.0):
-        raise InputError("delays must be finite and >= 0 s (a negative delay is non-causal)")
-    # delay = (n + f) dt, f = 0 within GRID_TOLERANCE of a grid point (sampling._split_delay)
-    ratio = d / dt
-    near = np.round(ratio)
-    on_grid = np.abs(ratio - near) <= GRID_TOLERANCE * np.maximum(1.0, ratio)
-    steps = np.where(on_grid, near, np.floor(ratio)).astype(np.int64)
-    frac = np.where(on_grid, 0.0, ratio - np.floor(ratio))
+    steps, frac, h_late = _split_delays(A_.shape[0], delay, dt)
     split = frac > 0.0
-    h_late = np.where(split, (1.0 - frac) * dt, dt)
     phi, gamma0 = _zoh_batch(A_, B_, h_late)
     gamma1 = np.zeros_like(gamma0)
     if np.any(split):
@@ -561,7 +566,7 @@ extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, diverg
     keep_slot[keep_idx] = np.arange(keep_idx.size)
 
     delay = batch.input_delay + setup.extra_delay
-    disc = discretize_batch(batch.A, batch.B, setup.dt, delay)
+    steps, frac, h_late = _split_delays(N, delay, setup.dt)
     time = setup.time
     K = time.size
     c = setup.coeffs
@@ -589,24 +594,33 @@ extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, diverg
     ci[kern.CI_STEP_INDEX] = step_index
     ci[kern.CI_SATURATED] = int(math.isfinite(sat))
 
-    phi = np.ascontiguousarray(np.moveaxis(disc.phi, 0, 2))
-    g0 = np.ascontiguousarray(disc.gamma0.T)
-    g1 = np.ascontiguousarray(disc.gamma1.T)
+    n = batch.A.shape[1]
+    if chosen == "numpy":
+        disc = discretize_batch(batch.A, batch.B, setup.dt, delay)
+        phi = np.ascontiguousarray(np.moveaxis(disc.phi, 0, 2))
+        g0 = np.ascontiguousarray(disc.gamma0.T)
+        g1 = np.ascontiguousarray(disc.gamma1.T)
+    else:  # discretised by the kernel threads (_run_numba)
+        phi = np.empty((n, n, N))
+        g0 = np.empty((n, N))
+        g1 = np.empty((n, N))
     metrics = np.empty((kern.N_METRICS, N))
     depth = np.full((keep_idx.size, K), np.nan)
     stern = np.full((keep_idx.size, K), np.nan)
     env_min = np.full(K, np.inf)
     env_max = np.full(K, -np.inf)
-    args = (phi, g0, g1, disc.delay_steps, setup.reference, setup.raw_reference, cf, ci, keep_slot)
+    args = (phi, g0, g1, steps, setup.reference, setup.raw_reference, cf, ci, keep_slot)
     if chosen == "numpy":
         kern.run_numpy(*args, metrics, depth, stern, env_min, env_max)
     else:
-        _run_numba(args, N, int(threads), metrics, depth, stern, env_min, env_max)
+        h_early = frac * setup.dt  # 0 without a split sample
+        zoh = (np.ascontiguousarray(batch.A), np.ascontiguousarray(batch.B), h_late, h_early)
+        _run_numba(args, zoh, N, int(threads), metrics, depth, stern, env_min, env_max)
     with np.errstate(invalid="ignore"):
         env_min[~np.isfinite(env_min)] = np.nan
         env_max[~np.isfinite(env_max)] = np.nan
     messages = list(setup.messages)
-    n_frac = int(np.count_nonzero(disc.delay_fraction > 0.0))
+    n_frac = int(np.count_nonzero(frac > 0.0))
     if n_frac:
         messages.append(
             f"{n_frac} of {N} variants have a fractional input delay in samples; "
@@ -648,6 +662,7 @@ def _pool(workers: int) -> ThreadPoolExecutor:
 
 def _run_numba(
     args: tuple[Any, ...],
+    zoh: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
     N: int,
     threads: int,
     metrics: FloatArray,
@@ -656,24 +671,30 @@ def _run_numba(
     env_min: FloatArray,
     env_max: FloatArray,
 ) -> None:
-    """Split the lanes into ``threads`` block-aligned ranges, one kernel call per range."""
+    """Split the lanes into ``threads`` block-aligned ranges; per range, discretise the
+    plants (``zoh`` = A, B, late and early part of each sample, into ``args``' phi,
+    gamma0, gamma1) and run the kernel."""
     blocks = -(-N // kern.BLOCK)
     parts = min(threads, blocks)
     edges = [min(N, (blocks * i // parts) * kern.BLOCK) for i in range(parts + 1)]
     # the 4-state pass without delay ring and gamma1 when no variant needs them; the
     # rate-limited pass only when there is a rate limit
-    plain = not np.any(args[3]) and not np.any(args[2])
+    plain = not np.any(args[3]) and not np.any(zoh[3] > 0.0)
     limited = bool(args[6][kern.CF_BAND] < np.inf)
     kernel = _kernel_numba.compiled_kernel(
         (*args, 0, N, metrics, depth, stern, env_min, env_max), plain, limited
     )
+    discretize = _kernel_numba.compiled_zoh()
+    phi, g0, g1 = args[:3]
     if parts == 1:
+        discretize(*zoh, 0, N, _TAYLOR_DEGREE, phi, g0, g1)
         kernel(*args, 0, N, metrics, depth, stern, env_min, env_max)
         return
     mins = [np.full_like(env_min, np.inf) for _ in range(parts)]
     maxs = [np.full_like(env_max, -np.inf) for _ in range(parts)]
 
     def job(i: int) -> None:
+        discretize(*zoh, edges[i], edges[i + 1], _TAYLOR_DEGREE, phi, g0, g1)
         kernel(*args, edges[i], edges[i + 1], metrics, depth, stern, mins[i], maxs[i])
 
     # parts 1.. on the shared pool, part 0 on this thread (the kernel releases the GIL)
