@@ -6,12 +6,15 @@ integral, propagate), and reduce each loop's record to its step metrics on the f
 :func:`auvdepth.metrics.step_metrics` would compute them from the stored series.
 
 * ``numpy``: the time loop in Python, each statement a vector operation over the batch.
-* ``numba`` (:mod:`auvdepth._kernel_numba`): compiled (``nogil``, no fast-math, so
-  every lane does IEEE arithmetic in the same order whatever the vector width); the
-  variants are processed in blocks of ``BLOCK`` lanes held in cache, all samples of one
-  block before the next, and the lanes of a block are the inner (vectorised) loop. Used
-  only when numba is installed; numba caches the compiled code on disk (set
-  ``AUVDEPTH_NUMBA_CACHE=0`` to disable).
+* ``numba`` (:mod:`auvdepth._kernel_numba`): compiled (``nogil``, no fast-math); the
+  variants are processed in blocks of ``BLOCK`` lanes held in L1 cache, all samples of
+  one block before the next, and the lanes of a block are the inner (vectorised) loop.
+  4-state plants take one fused pass over the lanes per sample, with fused
+  multiply-adds where the CPU has them (so they agree with the numpy kernel to
+  rounding, not bit for bit); each lane's arithmetic is fixed, so its result does not
+  depend on the rest of the batch, the blocks or the threads. Used only when numba is
+  installed; numba caches the compiled code on disk (set ``AUVDEPTH_NUMBA_CACHE=0`` to
+  disable).
 
 This module holds the shared layout constants and the numpy kernel.
 

@@ -4,6 +4,17 @@ Same arguments and outputs as ``_batch_kernels.run_numpy``, for the lanes
 ``lane_lo .. lane_hi - 1`` (so that threads can share the work). Compiled lazily on first
 use and cached on disk by numba (``AUVDEPTH_NUMBA_CACHE=0`` disables the cache); numba is
 optional.
+
+Two kernels: :func:`_make_kernel4` for 4-state plants (the vehicles; one fused pass over
+the lanes of a block per sample, specialised on whether the batch has input delays and
+a rate limit) and :func:`_numba_block_kernel` for any other state size (IPDT models,
+transfer functions; a sequence of short passes). Both keep a block's lane state in the
+rows of one flat array and vectorise over the lanes; on AVX-512 hosts LLVM is told to use
+512-bit vectors (:func:`_forced_vector_width`). The progress metrics (rise, settling,
+overshoot) compare ``(y - y0) sign(size)`` with exact per-lane thresholds
+(:func:`first_reaching`, :func:`band_edges`) instead of dividing by the step size at
+every sample: the same decisions, bit for bit. :func:`zoh_lanes` discretises the plants
+of each thread's lanes (exact ZOH, the algorithm of ``batch._expm_batch``).
 """
 
 from __future__ import annotations

@@ -1,0 +1,180 @@
+"""Tests of the compiled batch kernel's own pieces (auvdepth._kernel_numba).
+
+The kernel as a whole is checked against the single-loop simulator and the numpy kernel
+in test_batch.py. Here: the exact division-free progress thresholds (against the
+division they replace, one ulp either side), the order keys of the envelope, the
+per-lane exact ZOH (against the batched numpy one, itself checked against scipy), that a
+lane's bits do not depend on which variant of the 4-state pass its batch takes, and a
+run with numba's bounds checking on (the kernel itself runs without).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from auvdepth import _kernel_numba as kn
+from auvdepth.batch import (
+    _TAYLOR_DEGREE,
+    PlantBatch,
+    _split_delays,
+    discretize_batch,
+    simulate_batch,
+)
+from auvdepth.controller import ControllerGains
+from test_batch import HAVE_NUMBA, PID, vehicles
+
+needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed (optional)")
+
+
+def python(name):
+    """The Python source of a kernel helper (the module global may be compiled)."""
+    return kn.PYTHON_FUNCTIONS.get(name, getattr(kn, name))
+
+
+sizes = st.floats(1e-6, 1e6, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=300, deadline=None)
+@given(s=sizes, c=st.sampled_from([0.1, 0.9, 0.5, 1.0]))
+def test_first_reaching_is_the_smallest_double_whose_quotient_reaches_c(s, c):
+    e = python("first_reaching")(s, c)
+    assert e / s >= c
+    assert np.nextafter(e, -np.inf) / s < c
+
+
+@settings(max_examples=300, deadline=None)
+@given(s=sizes, band=st.sampled_from([0.02, 0.05, 0.0, 0.3]))
+def test_band_edges_bound_exactly_the_samples_inside_the_settling_band(s, band):
+    lo, hi = python("band_edges")(s, band)
+
+    def inside(e):
+        return not (abs(e / s - 1.0) > band)
+
+    assert inside(lo) and inside(hi) and lo <= hi
+    assert not inside(np.nextafter(lo, -np.inf))
+    assert not inside(np.nextafter(hi, np.inf))
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    a=st.floats(allow_nan=False, allow_infinity=True),
+    b=st.floats(allow_nan=False, allow_infinity=True),
+)
+def test_order_keys_order_doubles_and_invert(a, b):
+    key, back = python("_order_key"), python("_from_order_key")
+    if a < b:
+        assert key(a) < key(b)
+    assert back(key(a)) == a and np.signbit(back(key(a))) == np.signbit(a)
+
+
+@needs_numba
+@pytest.mark.parametrize("delay", [0.0, 0.237, [0.0, 0.1, 0.37, 0.02] * 2])
+@pytest.mark.parametrize("dt", [0.01, 0.5])  # 0.5 s: ||A dt|| ~ 22, many squarings
+def test_compiled_zoh_equals_the_batched_numpy_one(delay, dt):
+    plants = vehicles(8, spread=0.5)
+    A = np.stack([p.A for p in plants])
+    B = np.stack([p.B for p in plants])
+    ref = discretize_batch(A, B, dt, delay)
+    steps, frac, h_late = _split_delays(8, delay, dt)
+    phi, g0, g1 = np.empty((4, 4, 8)), np.empty((4, 8)), np.empty((4, 8))
+    kn.compiled_zoh()(A, B, h_late, frac * dt, 0, 8, _TAYLOR_DEGREE, phi, g0, g1)
+    np.testing.assert_array_equal(steps, ref.delay_steps)
+    for got, want in ((phi, np.moveaxis(ref.phi, 0, 2)), (g0, ref.gamma0.T), (g1, ref.gamma1.T)):
+        scale = max(1.0, float(np.max(np.abs(want))))
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * scale)
+
+
+@needs_numba
+def test_a_lane_gets_the_same_bits_from_every_variant_of_the_4_state_pass():
+    # lanes 0..9 alone take the plain pass (no delay, gamma1 = 0); with a delayed lane in
+    # the batch the general one (delay ring, per-lane held inputs); with a rate limit
+    # the limited ones; threads split the blocks differently
+    plants = PlantBatch.from_plants(vehicles(130, spread=0.4, seed=11))
+    delay = np.zeros(130)
+    delay[-1] = 0.37
+    mixed = PlantBatch(plants.A, plants.B, delay, plants.output_index)
+    for kwargs in ({}, {"rate_limit": 0.4}):
+        base = simulate_batch(
+            plants.take(range(10)), PID, t_end=8.0, dt=0.01, backend="numba", **kwargs
+        )
+        for batch, threads in ((mixed, 1), (mixed, 2), (plants, 2)):
+            res = simulate_batch(
+                batch,
+                PID,
+                t_end=8.0,
+                dt=0.01,
+                backend="numba",
+                threads=threads,
+                keep=range(10),
+                **kwargs,
+            )
+            for name, x in base.metrics.columns().items():
+                np.testing.assert_array_equal(getattr(res.metrics, name)[:10], x, err_msg=name)
+        assert not np.array_equal(
+            res.metrics.iae[:10],
+            simulate_batch(
+                plants.take(range(10)),
+                ControllerGains(kp=0.3),
+                t_end=8.0,
+                dt=0.01,
+                backend="numba",
+            ).metrics.iae,
+        )  # (the comparison can fail)
+
+
+@needs_numba
+def test_envelope_of_negative_depths_and_diverged_lanes_is_the_pointwise_range():
+    plants = PlantBatch.from_plants(vehicles(70, spread=0.6, seed=2))
+    res = simulate_batch(
+        plants,
+        ControllerGains(kp=8.0, kd=0.1),
+        t_end=20.0,
+        dt=0.01,
+        reference=-2.0,
+        saturation=None,
+        keep=range(70),
+        backend="numba",
+    )
+    assert res.metrics.diverged.any() and not res.metrics.diverged.all()
+    with np.errstate(invalid="ignore"):
+        np.testing.assert_array_equal(res.envelope_min, np.nanmin(res.depth, axis=0))
+        np.testing.assert_array_equal(res.envelope_max, np.nanmax(res.depth, axis=0))
+    assert np.nanmin(res.envelope_min) < 0.0
+
+
+@needs_numba
+def test_kernels_run_clean_with_numba_bounds_checking(tmp_path):
+    # the kernels run with boundscheck=False: an index error would corrupt memory
+    # silently, so run every kernel variant once with NUMBA_BOUNDSCHECK=1, no cache
+    code = textwrap.dedent(
+        f"""
+        import sys
+        sys.path.insert(0, {os.path.dirname(__file__)!r})
+        import numpy as np
+        from auvdepth.batch import PlantBatch, simulate_batch
+        from auvdepth.ipdt import IPDTModel
+        from test_batch import PID, vehicles
+        p = PlantBatch.from_plants(vehicles(70, spread=0.5, seed=3))
+        d = PlantBatch(p.A, p.B, np.r_[np.zeros(35), np.full(35, 0.123)], p.output_index)
+        kw = dict(t_end=3.0, dt=0.01, keep=[0, 69], backend="numba", threads=2)
+        simulate_batch(p, PID, **kw)
+        simulate_batch(d, PID, rate_limit=0.5, **kw)
+        simulate_batch([IPDTModel(1.47, 0.5), IPDTModel(0.8, 0.33)] * 35, PID, **kw)
+        print("done")
+        """
+    )
+    env = os.environ | {"NUMBA_BOUNDSCHECK": "1", "AUVDEPTH_NUMBA_CACHE": "0"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.strip() == "done"
+    assert "remark:" not in out.stderr  # the forced-vector-width remarks are filtered
