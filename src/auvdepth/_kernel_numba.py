@@ -500,13 +500,15 @@ def _finish_block(
         metrics[M_DIVERGENCE_TIME, g] = nan
 
 
-def _make_fused4(plain: bool, limited: bool) -> Any:
+def _make_fused4(plain: bool, limited: bool, aw: int, on_error: bool, out: int) -> Any:
     """The per-sample pass of a 4-state block, specialised (numba compiles the closure with
     these constants) on
 
-    * ``plain``: no whole-sample input delay and gamma1 = 0 in the block, so the held
+    * ``plain``: no whole-sample input delay and gamma1 = 0 in the batch, so the held
       inputs are a_k itself and nothing else (the ring and rows _U0, _U1 are not used);
-    * ``limited``: a finite rate limit (else the reachable set is the saturation range).
+    * ``limited``: a finite rate limit (else the reachable set is the saturation range);
+    * the anti-windup code ``aw``, the derivative's input and the output state ``out``
+      (``CI_ANTI_WINDUP``, ``CI_ON_ERROR``, ``CI_OUTPUT`` of ``_batch_kernels``).
 
     The specialisations drop operations that would add or select nothing (gamma1 u1 = 0
     changes at most the sign of a zero), so a lane gets the same bits in any block.
@@ -533,9 +535,6 @@ def _make_fused4(plain: bool, limited: bool) -> Any:
         beta = cf[8]
         bound2 = cf[9]
         sat_thr = cf[12]
-        out = ci[0]
-        on_error = ci[1] != 0
-        aw = ci[2]
         B = BLOCK
         bad = 0
         crossed = 0
@@ -648,7 +647,14 @@ def _make_fused4(plain: bool, limited: bool) -> Any:
             nr = _fma(v3, v3, _fma(v2, v2, _fma(v1, v1, v0 * v0)))
             S[_NRM * B + j] = nr
             bad |= 0 if nr < bound2 else 1
-            S[_YV * B + j] = v0 if out == 0 else (v1 if out == 1 else (v2 if out == 2 else v3))
+            if out == 0:
+                S[_YV * B + j] = v0
+            elif out == 1:
+                S[_YV * B + j] = v1
+            elif out == 2:
+                S[_YV * B + j] = v2
+            else:
+                S[_YV * B + j] = v3
         return bad | (crossed << 1), kmin, kmax
 
     return fused4
@@ -659,9 +665,10 @@ def _fma(a: float, b: float, c: float) -> float:
     return a * b + c
 
 
-def _make_kernel4(plain: bool, limited: bool) -> Any:
-    """The block kernel for 4-state plants, around the :func:`_make_fused4` pass of
-    ``plain`` and ``limited`` (numba prunes the other branches: only that pass compiles).
+def _make_kernel4(variant: tuple[bool, bool, int, bool, int]) -> Any:
+    """The block kernel for 4-state plants around the :func:`_make_fused4` pass of
+    ``variant`` (its arguments), which :func:`compiled_kernel` binds to ``_FUSED4`` while
+    this kernel compiles (the kernel's cache key holds ``variant``).
 
     Same arguments and outputs as :func:`_numba_block_kernel`; each sample of a block is
     one call of the pass (plus the delay ring when it is not ``plain``), so every lane
@@ -686,6 +693,7 @@ def _make_kernel4(plain: bool, limited: bool) -> Any:
         env_min: Any,
         env_max: Any,
     ) -> None:  # pragma: no cover - numba
+        plain = variant[0]
         B = BLOCK
         K = ref.shape[0]
         dt = cf[0]
@@ -733,15 +741,7 @@ def _make_kernel4(plain: bool, limited: bool) -> Any:
                 if k == K - 1:
                     for j in range(B):
                         S[_EV * B + j] = rr - S[_YV * B + j]
-                if plain:
-                    if limited:
-                        flags, kmin, kmax = _fused4_plain_limited(S, cf, ci, ref[k], rr, h, kf)
-                    else:
-                        flags, kmin, kmax = _fused4_plain(S, cf, ci, ref[k], rr, h, kf)
-                elif limited:
-                    flags, kmin, kmax = _fused4_general_limited(S, cf, ci, ref[k], rr, h, kf)
-                else:
-                    flags, kmin, kmax = _fused4_general(S, cf, ci, ref[k], rr, h, kf)
+                flags, kmin, kmax = _FUSED4(S, cf, ci, ref[k], rr, h, kf)
                 if kmin != _KEY_MAX:  # some lane is live
                     mn = _from_order_key(kmin)
                     mx = _from_order_key(kmax)
@@ -772,10 +772,7 @@ def _make_kernel4(plain: bool, limited: bool) -> Any:
     return kernel4
 
 
-_fused4_plain = _make_fused4(True, False)
-_fused4_plain_limited = _make_fused4(True, True)
-_fused4_general = _make_fused4(False, False)
-_fused4_general_limited = _make_fused4(False, True)
+_FUSED4: Any = None  # the pass a _make_kernel4 kernel calls; bound while it compiles
 
 
 def _start_progress(S: Any, final: float, sband: float) -> None:  # pragma: no cover - numba
@@ -1050,10 +1047,6 @@ def _bind_helpers() -> None:
 
     _bind_bit_intrinsics()
     for name in (
-        "_fused4_plain",
-        "_fused4_plain_limited",
-        "_fused4_general",
-        "_fused4_general_limited",
         "_new_block",
         "_finish_block",
         "_start_progress",
@@ -1075,22 +1068,29 @@ def _jit(numba: Any) -> Any:
 def compiled_kernel(args: tuple[Any, ...], plain: bool, limited: bool) -> Any:
     """The numba-compiled block kernel for these call arguments.
 
-    :func:`_make_kernel4` with ``plain``/``limited`` for 4-state plants, else
-    :func:`_numba_block_kernel`. Compiled (or loaded from numba's on-disk cache) on first
-    use, with the vector width of :func:`_forced_vector_width`.
+    For 4-state plants :func:`_make_kernel4` with the pass for ``plain``, ``limited`` and
+    the settings in ``ci`` (``args[7]``), else :func:`_numba_block_kernel`. Compiled (or
+    loaded from numba's on-disk cache) on first use of each variant, with the vector
+    width of :func:`_forced_vector_width`.
     """
+    global _FUSED4
     import numba
 
     n = args[0].shape[0]
-    key = (plain, limited) if n == 4 else "any"
+    ci = args[7]
+    variant = (plain, limited, int(ci[2]), bool(ci[1] != 0), int(ci[0]))
+    key: Any = variant if n == 4 else "any"
     with _LOCK:
         if not _KERNELS:
             _bind_helpers()
         kernel = _KERNELS.get(key)
         if kernel is None:
-            fn = _make_kernel4(plain, limited) if n == 4 else _numba_block_kernel
-            kernel = _jit(numba)(fn)
             with _llvm_vector_width(_forced_vector_width()):
+                if n == 4:
+                    _FUSED4 = _jit(numba)(_make_fused4(*variant))
+                    kernel = _jit(numba)(_make_kernel4(variant))
+                else:
+                    kernel = _jit(numba)(_numba_block_kernel)
                 kernel.compile(tuple(numba.typeof(a) for a in args))
             _KERNELS[key] = kernel
     return kernel
