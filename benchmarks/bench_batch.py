@@ -133,7 +133,7 @@ def interleaved_best(fns: dict[str, object], rounds: int) -> dict[str, float]:
             t0 = time.perf_counter()
             fn()
             best[name] = min(best[name], time.perf_counter() - t0)
-            if name == "peak":
+            if name.startswith("peak"):
                 time.sleep(0.25)
     return best
 
@@ -180,6 +180,16 @@ def main() -> None:
         print("numba not installed: only the numpy kernel is timed")
     big = np.random.default_rng(1).random((2000, 2000))
     fns: dict[str, object] = {"peak": lambda: big @ big}
+    try:  # the one-core peak, for the one-thread kernel (extra "dev")
+        from threadpoolctl import threadpool_limits
+
+        def one_core_product():
+            with threadpool_limits(limits=1, user_api="blas"):
+                big @ big
+
+        fns["peak1"] = one_core_product
+    except ImportError:
+        print("threadpoolctl not installed: no one-core peak (pip install threadpoolctl)")
     labels = {}
     for backend in backends:
         for threads in [1, os.cpu_count() or 1] if backend == "numba" else [1]:
@@ -227,6 +237,15 @@ def main() -> None:
         print(
             f"{key:28s} {1e3 * t:10.2f} {t_base / t:11.0f}x {t / bound:7.1f}x "
             f"{t / bound_m:18.1f}x   (max |depth - baseline| = {err:.1e} m)"
+        )
+    if "peak1" in best and "numba, 1 thread(s)" in best:
+        rate1 = 2.0 * 2000**3 / best["peak1"]
+        t1 = best["numba, 1 thread(s)"]
+        flop = STEPS * N_CASE
+        print(
+            f"one core: peak {rate1 / 1e9:.1f} GFLOP/s; numba 1 thread is "
+            f"{t1 * rate1 / (FLOPS_PER_VARIANT_STEP * flop):.1f}x the one-core bound "
+            f"({t1 * rate1 / (FLOPS_PER_VARIANT_STEP_WITH_METRICS * flop):.1f}x with the metrics)"
         )
     t_disc = best_of(lambda: discretize_batch(A, B, DT))
     print(f"  of which exact ZOH of 1000 variants (batched expm): {1e3 * t_disc:.2f} ms")

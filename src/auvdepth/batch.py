@@ -671,12 +671,18 @@ def _run_numba(
     env_min: FloatArray,
     env_max: FloatArray,
 ) -> None:
-    """Split the lanes into ``threads`` block-aligned ranges; per range, discretise the
-    plants (``zoh`` = A, B, late and early part of each sample, into ``args``' phi,
-    gamma0, gamma1) and run the kernel."""
+    """Run the kernel on ``threads`` threads; per range of lanes, discretise the plants
+    (``zoh`` = A, B, late and early part of each sample, into ``args``' phi, gamma0,
+    gamma1) and simulate them.
+
+    The ranges (a few per thread, whole blocks) are taken from a shared counter by this
+    thread and the pool's, so a worker that wakes late (idle virtual CPUs can take
+    milliseconds) leaves less work behind; each thread keeps its own envelope.
+    """
     blocks = -(-N // kern.BLOCK)
     parts = min(threads, blocks)
-    edges = [min(N, (blocks * i // parts) * kern.BLOCK) for i in range(parts + 1)]
+    n_ranges = min(blocks, 4 * parts) if parts > 1 else 1
+    edges = [min(N, (blocks * i // n_ranges) * kern.BLOCK) for i in range(n_ranges + 1)]
     # the 4-state pass without delay ring and gamma1 when no variant needs them; the
     # rate-limited pass only when there is a rate limit
     plain = not np.any(args[3]) and not np.any(zoh[3] > 0.0)
@@ -692,15 +698,23 @@ def _run_numba(
         return
     mins = [np.full_like(env_min, np.inf) for _ in range(parts)]
     maxs = [np.full_like(env_max, -np.inf) for _ in range(parts)]
+    taken = iter(range(n_ranges))
+    lock = threading.Lock()
 
-    def job(i: int) -> None:
-        discretize(*zoh, edges[i], edges[i + 1], _TAYLOR_DEGREE, phi, g0, g1)
-        kernel(*args, edges[i], edges[i + 1], metrics, depth, stern, mins[i], maxs[i])
+    def work(w: int) -> None:
+        while True:
+            with lock:
+                i = next(taken, None)
+            if i is None:
+                return
+            lo, hi = edges[i], edges[i + 1]
+            discretize(*zoh, lo, hi, _TAYLOR_DEGREE, phi, g0, g1)
+            kernel(*args, lo, hi, metrics, depth, stern, mins[w], maxs[w])
 
-    # parts 1.. on the shared pool, part 0 on this thread (the kernel releases the GIL)
-    futures = [_pool(parts - 1).submit(job, i) for i in range(1, parts)]
+    # workers 1.. on the shared pool, worker 0 on this thread (the kernels release the GIL)
+    futures = [_pool(parts - 1).submit(work, w) for w in range(1, parts)]
     try:
-        job(0)
+        work(0)
     finally:
         for f in futures:
             f.result()  # waits for all; re-raises a kernel's exception
