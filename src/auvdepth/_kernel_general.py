@@ -34,10 +34,7 @@ from ._kernel_block import (  # work-array rows; helpers (rebound to compiled on
     _SATT,
     _SEP,
     _SG,
-    _SIZE,
     _SPR,
-    _T10,
-    _T90,
     _TH10,
     _TH90,
     _U0,
@@ -49,8 +46,7 @@ from ._kernel_block import (  # work-array rows; helpers (rebound to compiled on
     _finish_block,
     _new_block,
     _record_crossings,
-    band_edges,
-    first_reaching,
+    _start_progress,
 )
 
 
@@ -100,7 +96,6 @@ def _numba_block_kernel(
     aw = ci[2]
     k0 = ci[3]
     saturated = ci[4] != 0
-    nan = np.nan
     inf = np.inf
     B = BLOCK
     for b0 in range(lane_lo, lane_hi, BLOCK):
@@ -144,7 +139,6 @@ def _numba_block_kernel(
         sat_time = S[_SATT * B : (_SATT + 1) * B]
         lim_prev = S[_LIMP * B : (_LIMP + 1) * B]
         y0 = S[_Y0 * B : (_Y0 + 1) * B]
-        size = S[_SIZE * B : (_SIZE + 1) * B]
         sg = S[_SG * B : (_SG + 1) * B]
         esv = S[_ESV * B : (_ESV + 1) * B]
         esp = S[_ESP * B : (_ESP + 1) * B]
@@ -153,8 +147,6 @@ def _numba_block_kernel(
         th90 = S[_TH90 * B : (_TH90 + 1) * B]
         el = S[_EL * B : (_EL + 1) * B]
         eh = S[_EH * B : (_EH + 1) * B]
-        t10 = S[_T10 * B : (_T10 + 1) * B]
-        t90 = S[_T90 * B : (_T90 + 1) * B]
         last_out = S[_LOUT * B : (_LOUT + 1) * B]
         es_last = S[_ESLAST * B : (_ESLAST + 1) * B]
         es_after = S[_ESAFTER * B : (_ESAFTER + 1) * B]
@@ -240,27 +232,8 @@ def _numba_block_kernel(
                 sat_time[j] += h * lim_prev[j]
                 lim_prev[j] = 1.0 if aa >= sat_thr else 0.0
             if k == k0:  # progress p = (y - y0) / size towards the final command
-                for j in range(BLOCK):
-                    y0[j] = yv[j]
-                    size[j] = final - yv[j]
-                    sz = size[j]
-                    sgn = -1.0 if sz < 0.0 else 1.0
-                    sg[j] = sgn
-                    a_s = abs(sz)
-                    if 0.0 < a_s < inf:
-                        th10[j] = first_reaching(a_s, 0.1)
-                        th90[j] = first_reaching(a_s, 0.9)
-                        el[j], eh[j] = band_edges(a_s, sband)
-                    es = (yv[j] - y0[j]) * sgn
-                    esv[j] = es
-                    t10[j] = tk if es >= th10[j] else nan
-                    th10[j] = inf if es >= th10[j] else th10[j]
-                    t90[j] = tk if es >= th90[j] else nan
-                    th90[j] = inf if es >= th90[j] else th90[j]
-                    es_max[j] = es
-                    last_out[j] = k if (es > eh[j] or es < el[j]) else -1.0
-                    es_last[j] = es
-            elif k > k0:
+                _start_progress(S, final, sband)
+            if k >= k0:
                 kf = float(k)
                 crossed = 0
                 for j in range(BLOCK):
