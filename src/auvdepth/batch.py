@@ -324,13 +324,19 @@ def discretize_batch(
     if A_.ndim != 3 or A_.shape[1] != A_.shape[2] or B_.shape != A_.shape[:2]:
         raise ModelError(f"A must be (N, n, n) and B (N, n), got {A_.shape} and {B_.shape}")
     dt = positive("dt", dt, "the sample time must be a positive number of seconds")
-    steps, frac, h_late = _split_delays(A_.shape[0], delay, dt)
+    return _discretize_split(A_, B_, dt, *_split_delays(A_.shape[0], delay, dt))
+
+
+def _discretize_split(
+    A: FloatArray, B: FloatArray, dt: float, steps: IntArray, frac: FloatArray, h_late: FloatArray
+) -> BatchDiscretization:
+    """:func:`discretize_batch` with the delays already split (:func:`_split_delays`)."""
     split = frac > 0.0
-    phi, gamma0 = _zoh_batch(A_, B_, h_late)
+    phi, gamma0 = _zoh_batch(A, B, h_late)
     gamma1 = np.zeros_like(gamma0)
     if np.any(split):
         idx = np.flatnonzero(split)
-        phi_early, gamma_early = _zoh_batch(A_[idx], B_[idx], frac[idx] * dt)
+        phi_early, gamma_early = _zoh_batch(A[idx], B[idx], frac[idx] * dt)
         phi_late = phi[idx]
         phi[idx] = np.matmul(phi_late, phi_early)
         gamma1[idx] = np.matmul(phi_late, gamma_early[:, :, None])[:, :, 0]
@@ -596,7 +602,7 @@ extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, diverg
 
     n = batch.A.shape[1]
     if chosen == "numpy":
-        disc = discretize_batch(batch.A, batch.B, setup.dt, delay)
+        disc = _discretize_split(batch.A, batch.B, setup.dt, steps, frac, h_late)
         phi = np.ascontiguousarray(np.moveaxis(disc.phi, 0, 2))
         g0 = np.ascontiguousarray(disc.gamma0.T)
         g1 = np.ascontiguousarray(disc.gamma1.T)
