@@ -73,9 +73,9 @@ def _make_fused4(plain: bool, limited: bool, aw: int, on_error: bool, out: int) 
         metrics, progress towards the final command and x_{k+1}, per lane in that order.
 
         Returns bit 0: a lane left the divergence bound; bit 1: a lane first reached 10 %
-        or 90 % (see :func:`_record_crossings`); and the order keys (:func:`_order_key`)
+        or 90 % (see ``_kernel_block._record_crossings``); and the order keys (``_order_key``)
         of the smallest and largest y_k of the live lanes (the envelope). Products that
-        are summed use fused multiply-adds (:func:`_fma`).
+        are summed use fused multiply-adds (``_kernel_block._fma``).
         """
         kp = cf[1]
         ki_dt = cf[2]
@@ -214,10 +214,10 @@ def _make_fused4(plain: bool, limited: bool, aw: int, on_error: bool, out: int) 
 
 def _make_kernel4(variant: tuple[bool, bool, int, bool, int]) -> Any:
     """The block kernel for 4-state plants around the :func:`_make_fused4` pass of
-    ``variant`` (its arguments), which :func:`compiled_kernel` binds to ``_FUSED4`` while
+    ``variant`` (its arguments), which ``_kernel_numba.compiled_kernel`` binds to ``_FUSED4`` while
     this kernel compiles (the kernel's cache key holds ``variant``).
 
-    Same arguments and outputs as :func:`_numba_block_kernel`; each sample of a block is
+    Same arguments and outputs as ``_kernel_general._numba_block_kernel``; each sample is
     one call of the pass (plus the delay ring when it is not ``plain``), so every lane
     goes through the same code whatever its block.
     """

@@ -135,7 +135,7 @@ def _finish_block(
     :func:`auvdepth.metrics.step_metrics` computes them from the stored series).
 
     ``summed_at < 0``: rows _IAE, _ISE, _SATT hold the trapezoid sums sum h (f_k +
-    f_{k-1}) (:func:`_numba_block_kernel`). Else (:func:`_make_kernel4`) they hold plain
+    f_{k-1}) (``_kernel_general``). Else (``_kernel4``) they hold plain
     sums of |e|, e^2 and of the samples with |a| >= ``summed_at``, rows _AEP, _SEP the
     first sample's |e|, e^2 and _EV, _AP the last sample's error and angle: the
     trapezoid on the uniform grid is dt (sum - (f_0 + f_{K-1}) / 2), and the time at the
