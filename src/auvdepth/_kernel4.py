@@ -214,8 +214,8 @@ def _make_fused4(plain: bool, limited: bool, aw: int, on_error: bool, out: int) 
 
 def _make_kernel4(variant: tuple[bool, bool, int, bool, int]) -> Any:
     """The block kernel for 4-state plants around the :func:`_make_fused4` pass of
-    ``variant`` (its arguments), which ``_kernel_numba.compiled_kernel`` binds to ``_FUSED4`` while
-    this kernel compiles (the kernel's cache key holds ``variant``).
+    ``variant`` (its arguments), which ``_kernel_numba.compiled_kernel`` binds to
+    ``_FUSED4`` while this kernel compiles (the kernel's cache key holds ``variant``).
 
     Same arguments and outputs as ``_kernel_general._numba_block_kernel``; each sample is
     one call of the pass (plus the delay ring when it is not ``plain``), so every lane
