@@ -4,8 +4,9 @@ The kernel as a whole is checked against the single-loop simulator and the numpy
 in test_batch.py. Here: the exact division-free progress thresholds (against the
 division they replace, one ulp either side), the order keys of the envelope, the
 per-lane exact ZOH (against the batched numpy one, itself checked against scipy), that a
-lane's bits do not depend on which variant of the 4-state pass its batch takes, and a
-run with numba's bounds checking on (the kernel itself runs without).
+lane's bits do not depend on which variant of the 4-state pass its batch takes nor on the
+SIMD width (and that doing without FMA changes only rounding), and a run with numba's
+bounds checking on (the kernel itself runs without).
 """
 
 from __future__ import annotations
@@ -178,3 +179,41 @@ def test_kernels_run_clean_with_numba_bounds_checking(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.strip() == "done"
     assert "remark:" not in out.stderr  # the forced-vector-width remarks are filtered
+
+
+_VARIANT_RUN = """
+import sys
+sys.path.insert(0, {tests!r})
+import numpy as np
+from auvdepth import _kernel_numba as kn
+mode = {mode!r}
+if mode == "width0":  # LLVM's own vector width (what hosts without AVX-512 get)
+    kn._forced_vector_width = lambda: 0
+elif mode == "nofma":  # a CPU without FMA: multiply, then add
+    host = kn._host_feature
+    kn._host_feature = lambda name: False if name == "fma" else host(name)
+from auvdepth.batch import PlantBatch, simulate_batch
+from test_batch import PID, vehicles
+p = PlantBatch.from_plants(vehicles(70, spread=0.5, seed=4))
+res = simulate_batch(p, PID, t_end=6.0, dt=0.01, keep=[0, 69], backend="numba", threads=2)
+np.save({out!r}, np.concatenate([res.metrics.iae, res.metrics.rise_time, res.depth.ravel()]))
+"""
+
+
+@needs_numba
+def test_results_do_not_depend_on_the_vector_width_and_fma_only_rounds(tmp_path):
+    got = {}
+    for mode in ("default", "width0", "nofma"):
+        out = tmp_path / f"{mode}.npy"
+        code = _VARIANT_RUN.format(tests=os.path.dirname(__file__), mode=mode, out=str(out))
+        env = os.environ | {"AUVDEPTH_NUMBA_CACHE": "0"}
+        run = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600
+        )
+        assert run.returncode == 0, run.stderr[-3000:]
+        got[mode] = np.load(out)
+    # the same IEEE operations per lane whatever the vector width: the same bits
+    np.testing.assert_array_equal(got["width0"], got["default"])
+    # separate multiply and add round twice: equal to rounding, not bit for bit
+    np.testing.assert_allclose(got["nofma"], got["default"], rtol=1e-12, atol=1e-12)
+    assert not np.array_equal(got["nofma"], got["default"], equal_nan=True)
