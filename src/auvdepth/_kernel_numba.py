@@ -15,7 +15,7 @@ and vectorise over the lanes; on AVX-512 hosts LLVM is told to use 512-bit vecto
 ``(y - y0) sign(size)`` with exact per-lane thresholds (``first_reaching``,
 ``band_edges``) instead of dividing by the step size at every sample: the same
 decisions, bit for bit. :mod:`auvdepth._kernel_zoh` discretises the plants of each
-thread's lanes (exact ZOH, the algorithm of ``batch._expm_batch``).
+thread's lanes (exact ZOH, the algorithm of ``batch_discretize._expm_batch``).
 
 This module compiles them: the helpers the kernels call are rebound, in every kernel
 module, to compiled functions (:func:`_rebind`) before the first kernel compiles.

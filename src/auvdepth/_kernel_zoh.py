@@ -1,5 +1,5 @@
 """Exact zero-order-hold discretisation per lane, compiled (internal; see
-:func:`auvdepth._kernel_numba.compiled_zoh`): the algorithm of ``batch._expm_batch``,
+:func:`auvdepth._kernel_numba.compiled_zoh`): the algorithm of ``batch_discretize._expm_batch``,
 one plant at a time, so that each kernel thread discretises its own lanes."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import numpy as np
 
 
 def _expm_aug(A: Any, B: Any, h: float, taylor: int) -> Any:  # pragma: no cover - numba
-    """e^{M h} for M = [[A, B], [0, 0]], as ``batch._expm_batch`` computes it for one
+    """e^{M h} for M = [[A, B], [0, 0]], as ``batch_discretize._expm_batch`` computes it for one
     matrix (scaling to 1-norm <= 1/2, Taylor polynomial of degree ``taylor`` in Horner
     form, squaring)."""
     n = A.shape[0]
@@ -71,7 +71,7 @@ def zoh_lanes(
 ) -> None:  # pragma: no cover - numba
     """Exact ZOH of plants lo .. hi - 1 into the kernels' layout: phi (n, n, N), gamma0,
     gamma1 (n, N); a fractional input delay splits the sample at h_early (> 0), as
-    ``batch.discretize_batch`` does."""
+    ``batch_discretize.discretize_batch`` does."""
     n = A.shape[1]
     for g in range(lo, hi):
         E = _expm_aug(A[g], B[g], h_late[g], taylor)
