@@ -20,12 +20,8 @@ from .errors import InputError
 from .frequency import Margins, stability_margins
 from .ipdt import IPDTModel
 from .metrics import _json_number
-from .observer import (
-    DisturbanceObserver,
-    _check_gains,
-    _frequency_plant,
-    observer_stability_margins,
-)
+from .observer import DisturbanceObserver, _check_gains, _frequency_plant
+from .observer_margins import observer_stability_margins
 from .observer_simulation import permanent_saturation, simulate_with_observer
 from .simulate import (
     DEFAULT_SATURATION,

@@ -66,11 +66,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     observer_info: dict[str, Any] | None = None
     if args.observer is not None:
         from ..frequency import stability_margins
-        from ..observer import (
-            DisturbanceObserver,
-            observer_stability_margins,
-            simulate_with_observer,
-        )
+        from ..observer import DisturbanceObserver
+        from ..observer_margins import observer_stability_margins
+        from ..observer_simulation import simulate_with_observer
 
         nominal = _ipdt_for_tuning(args)
         obs = DisturbanceObserver.from_ipdt(nominal, args.observer)
