@@ -28,7 +28,7 @@ from .transfer import TransferFunctionModel
 from .tuning import RULES, rule_names
 
 if TYPE_CHECKING:
-    from .verify import StepVerification
+    from .verify_results import StepVerification
 
 _MIN_T_END = 60.0  # [s]
 

@@ -35,12 +35,8 @@ from .verify_checks import _pair_text, _pitch
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from .verify import (
-        PaperDesignVerification,
-        Progress,
-        StepVerification,
-        VerificationResult,
-    )
+    from .verify import Progress
+    from .verify_results import PaperDesignVerification, StepVerification, VerificationResult
 
 __all__ = ["figure_verification", "paper_designs_html", "write_verification"]
 
