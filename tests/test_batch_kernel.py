@@ -217,3 +217,20 @@ def test_results_do_not_depend_on_the_vector_width_and_fma_only_rounds(tmp_path)
     # separate multiply and add round twice: equal to rounding, not bit for bit
     np.testing.assert_allclose(got["nofma"], got["default"], rtol=1e-12, atol=1e-12)
     assert not np.array_equal(got["nofma"], got["default"], equal_nan=True)
+
+
+def test_a_changed_kernel_source_clears_only_the_kernels_cache_entries(tmp_path):
+    # numba checks a cached function against its own file only; the kernels also bake in
+    # constants of other modules, so a digest of all their sources guards the entries
+    ours = [tmp_path / "_kernel4.kernel4-1.py311.nbi", tmp_path / "_kernel4.kernel4-1.py311.1.nbc"]
+    other = tmp_path / "_nonlinear_numba._rhs-1.py311.nbi"
+    for f in [*ours, other]:
+        f.write_bytes(b"x")
+    assert kn.clear_stale_cache(tmp_path, "digest-1")  # no stamp yet: cleared
+    assert not any(f.exists() for f in ours) and other.exists()
+    ours[0].write_bytes(b"x")
+    assert not kn.clear_stale_cache(tmp_path, "digest-1")  # same sources: kept
+    assert ours[0].exists()
+    assert kn.clear_stale_cache(tmp_path, "digest-2") and not ours[0].exists()
+    digest = kn._kernel_sources_digest()
+    assert len(digest) == 64 and digest == kn._kernel_sources_digest()

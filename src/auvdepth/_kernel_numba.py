@@ -24,12 +24,15 @@ module, to compiled functions (:func:`_rebind`) before the first kernel compiles
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
+import sys
 import threading
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
-from . import _kernel4, _kernel_block, _kernel_general, _kernel_zoh
+from . import _batch_kernels, _kernel4, _kernel_block, _kernel_general, _kernel_zoh
 from ._kernel_block import (  # noqa: F401 - re-exported for the tests
     _from_order_key,
     _order_key,
@@ -38,6 +41,7 @@ from ._kernel_block import (  # noqa: F401 - re-exported for the tests
 )
 
 _KERNELS: dict[Any, Any] = {}
+_HELPERS_BOUND = False
 _LOCK = threading.Lock()
 _CACHE = os.environ.get("AUVDEPTH_NUMBA_CACHE", "1") != "0"
 
@@ -202,10 +206,52 @@ def _rebind(name: str, compiled: Any) -> None:
             setattr(module, name, compiled)
 
 
+def _kernel_sources_digest() -> str:
+    """SHA-256 of the sources the compiled kernels are built from."""
+    h = hashlib.sha256()
+    for module in (_batch_kernels, *_KERNEL_MODULES, sys.modules[__name__]):
+        h.update(Path(module.__file__ or "").read_bytes())
+    return h.hexdigest()
+
+
+def clear_stale_cache(cache_dir: Path, digest: str) -> bool:
+    """Drop numba's cached kernels in ``cache_dir`` unless they were built from ``digest``.
+
+    numba checks a cached function against its own source file only, but the kernels also
+    bake in constants of other modules (``BLOCK``, the work-array rows of
+    :mod:`auvdepth._kernel_block`): after an edit of one of those, it would load stale
+    code. A stamp file records the digest of all kernel sources; when it differs, the
+    ``_kernel*`` cache files are removed (other modules' entries are left alone). Returns
+    whether it removed them; an unwritable directory is left as it is.
+    """
+    stamp = cache_dir / "auvdepth-kernels.sha256"
+    try:
+        if stamp.read_text() == digest:
+            return False
+    except OSError:
+        pass
+    try:
+        for f in cache_dir.glob("_kernel*.nb[ci]"):
+            f.unlink(missing_ok=True)
+        stamp.write_text(digest)
+    except OSError:
+        return False
+    return True
+
+
 def _bind_helpers() -> None:
-    """Rebind the helpers the kernels call to compiled functions."""
+    """Rebind the helpers the kernels call to compiled functions, once (after dropping
+    numba's cache of the kernels if their sources changed, :func:`clear_stale_cache`);
+    the caller holds ``_LOCK``."""
+    global _HELPERS_BOUND
+    if _HELPERS_BOUND:
+        return
+    _HELPERS_BOUND = True
     import numba
 
+    if _CACHE:
+        probe = _jit(numba)(_kernel_block._new_block)
+        clear_stale_cache(Path(probe._cache._cache_path), _kernel_sources_digest())
     _bind_bit_intrinsics()
     for name in (
         "_new_block",
@@ -240,8 +286,7 @@ def compiled_kernel(args: tuple[Any, ...], plain: bool, limited: bool) -> Any:
     variant = (plain, limited, int(ci[2]), bool(ci[1] != 0), int(ci[0]))
     key: Any = variant if n == 4 else "any"
     with _LOCK:
-        if not _KERNELS:
-            _bind_helpers()
+        _bind_helpers()
         kernel = _KERNELS.get(key)
         if kernel is None:
             with _llvm_vector_width(_forced_vector_width()):
@@ -266,6 +311,7 @@ def compiled_zoh() -> Any:
         if _ZOH is None:
             import numba
 
+            _bind_helpers()
             _rebind("_expm_aug", _jit(numba)(_kernel_zoh._expm_aug))
             _ZOH = _jit(numba)(_kernel_zoh.zoh_lanes)
     return _ZOH
