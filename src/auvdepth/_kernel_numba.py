@@ -251,7 +251,9 @@ def _bind_helpers() -> None:
 
     if _CACHE:
         probe = _jit(numba)(_kernel_block._new_block)
-        clear_stale_cache(Path(probe._cache._cache_path), _kernel_sources_digest())
+        cache_dir = getattr(getattr(probe, "_cache", None), "_cache_path", None)
+        if cache_dir is not None:  # (numba's internal; skipped if it ever moves)
+            clear_stale_cache(Path(cache_dir), _kernel_sources_digest())
     _bind_bit_intrinsics()
     for name in (
         "_new_block",
