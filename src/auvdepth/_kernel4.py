@@ -11,7 +11,6 @@ from ._kernel_block import (  # work-array rows; helpers (rebound to compiled on
     _ALIVE,
     _AP,
     _DER,
-    _DIVT,
     _EH,
     _EL,
     _EMAX,
@@ -48,7 +47,9 @@ from ._kernel_block import (  # work-array rows; helpers (rebound to compiled on
     _new_block,
     _order_key,
     _record_crossings,
+    _record_kept,
     _start_progress,
+    _stop_diverged,
 )
 
 
@@ -276,10 +277,7 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int]) -> Any:
                         i1 = (slot - n0 - 1) % L
                         S[_U0 * B + j] = ring[i0, j] if k - n0 >= 0 else 0.0
                         S[_U1 * B + j] = ring[i1, j] if k - n0 - 1 >= 0 else 0.0
-                for c in range(kept.shape[0]):
-                    j = kept[c]
-                    if S[_ALIVE * B + j] != 0.0:
-                        depth_keep[keep_rows[c], k] = S[_YV * B + j]
+                _record_kept(S, _YV, kept, keep_rows, depth_keep, k)
                 if k == 0:  # the trapezoids' first end (see _finish_block)
                     for j in range(B):
                         e = rr - S[_YV * B + j]
@@ -299,21 +297,11 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int]) -> Any:
                         ring[slot, j] = S[_AP * B + j]
                 if flags & 2:
                     _record_crossings(S, tprev, h)
-                for c in range(kept.shape[0]):
-                    j = kept[c]
-                    if S[_ALIVE * B + j] != 0.0:
-                        stern_keep[keep_rows[c], k] = S[_AP * B + j]
+                _record_kept(S, _AP, kept, keep_rows, stern_keep, k)
                 if k == K - 1:
                     break
-                if flags & 1:  # rare: stop the lanes that left the bound, make them inert
-                    for j in range(B):
-                        if not (S[_NRM * B + j] < bound2):
-                            if S[_ALIVE * B + j] != 0.0:
-                                S[_ALIVE * B + j] = 0.0
-                                S[_DIVT * B + j] = (k + 1) * dt
-                            S[_YV * B + j] = 0.0
-                            for r_ in range(_NRM):
-                                S[r_ * B + j] = 0.0
+                if flags & 1:  # rare: lanes left the divergence bound
+                    _stop_diverged(S, bound2, (k + 1) * dt)
             _finish_block(S, metrics, b0, m, K, k0, dt, cf[11], ci[4] != 0, cf[12])
 
     return kernel4

@@ -119,6 +119,31 @@ def _new_block(
     return S, ndl, np.zeros((L, B)), kept, keep_rows
 
 
+def _record_kept(
+    S: Any, row: int, kept: Any, keep_rows: Any, series: Any, k: int
+) -> None:  # pragma: no cover - numba
+    """Sample k of row ``row`` (y or the applied angle) of the kept live lanes into
+    ``series`` (the kept lanes' rows ``keep_rows``)."""
+    B = BLOCK
+    for c in range(kept.shape[0]):
+        j = kept[c]
+        if S[_ALIVE * B + j] != 0.0:
+            series[keep_rows[c], k] = S[row * B + j]
+
+
+def _stop_diverged(S: Any, bound2: float, t: float) -> None:  # pragma: no cover - numba
+    """Rare: the lanes whose |x|^2 (row _NRM) left the bound are marked dead at time t
+    (the first time) and made inert: every row below _NRM (plant, state, output) zeroed."""
+    B = BLOCK
+    for j in range(B):
+        if not (S[_NRM * B + j] < bound2):
+            if S[_ALIVE * B + j] != 0.0:
+                S[_ALIVE * B + j] = 0.0
+                S[_DIVT * B + j] = t
+            for r_ in range(_NRM):
+                S[r_ * B + j] = 0.0
+
+
 def _finish_block(
     S: Any,
     metrics: Any,

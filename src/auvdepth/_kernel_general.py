@@ -14,7 +14,6 @@ from ._kernel_block import (  # work-array rows; helpers (rebound to compiled on
     _ALIVE,
     _AP,
     _DER,
-    _DIVT,
     _EH,
     _EL,
     _EMAX,
@@ -46,7 +45,9 @@ from ._kernel_block import (  # work-array rows; helpers (rebound to compiled on
     _finish_block,
     _new_block,
     _record_crossings,
+    _record_kept,
     _start_progress,
+    _stop_diverged,
 )
 
 
@@ -151,10 +152,8 @@ def _numba_block_kernel(
         es_last = S[_ESLAST * B : (_ESLAST + 1) * B]
         es_after = S[_ESAFTER * B : (_ESAFTER + 1) * B]
         alive = S[_ALIVE * B : (_ALIVE + 1) * B]
-        div_time = S[_DIVT * B : (_DIVT + 1) * B]
         emin = np.empty(VEC)
         emax = np.empty(VEC)
-        n_kept = kept.shape[0]
         for k in range(K):
             tk = k * dt
             tprev = (k - 1) * dt
@@ -181,10 +180,7 @@ def _numba_block_kernel(
                 mx = emax[v] if emax[v] > mx else mx
             env_min[k] = mn
             env_max[k] = mx
-            for c in range(n_kept):
-                j = kept[c]
-                if alive[j] != 0.0:
-                    depth_keep[keep_rows[c], k] = yv[j]
+            _record_kept(S, _YV, kept, keep_rows, depth_keep, k)
             # controller and actuator, in the order of sampling._run_loop
             for j in range(BLOCK):
                 y = yv[j]
@@ -249,10 +245,7 @@ def _numba_block_kernel(
                     last_out[j] = kf if outside else last_out[j]
                 if crossed:
                     _record_crossings(S, tprev, h)
-            for c in range(n_kept):
-                j = kept[c]
-                if alive[j] != 0.0:
-                    stern_keep[keep_rows[c], k] = a_prev[j]
+            _record_kept(S, _AP, kept, keep_rows, stern_keep, k)
             if k == K - 1:
                 break
             # delayed held inputs a_{k-n}, a_{k-n-1} (zero before t_0)
@@ -304,19 +297,14 @@ def _numba_block_kernel(
                 xo = x[out]
                 for j in range(BLOCK):
                     yv[j] = xo[j]
-            if bad:  # rare: stop the lanes that left the bound, make them inert
+            if bad:  # rare: lanes left the divergence bound; their plant here too
+                _stop_diverged(S, bound2, (k + 1) * dt)
                 for j in range(BLOCK):
-                    if not (nrm[j] < bound2):
-                        if alive[j] != 0.0:
-                            alive[j] = 0.0
-                            div_time[j] = (k + 1) * dt
-                        yv[j] = 0.0
+                    if alive[j] == 0.0:
                         for i in range(n):
                             x[i, j] = 0.0
                             g0[i, j] = 0.0
                             g1[i, j] = 0.0
                             for q in range(n):
                                 ph[i, q, j] = 0.0
-                        for r_ in range(_NRM):
-                            S[r_ * B + j] = 0.0
         _finish_block(S, metrics, b0, m, K, k0, dt, sband, saturated, -1.0)

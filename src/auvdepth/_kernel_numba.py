@@ -260,6 +260,8 @@ def _bind_helpers() -> None:
         "_finish_block",
         "_start_progress",
         "_record_crossings",
+        "_record_kept",
+        "_stop_diverged",
         "first_reaching",
         "band_edges",
         "_inside_band",
