@@ -248,7 +248,10 @@ def main() -> None:
             f"({t1 * rate1 / (FLOPS_PER_VARIANT_STEP_WITH_METRICS * flop):.1f}x with the metrics)"
         )
     t_disc = best_of(lambda: discretize_batch(A, B, DT))
-    print(f"  of which exact ZOH of 1000 variants (batched expm): {1e3 * t_disc:.2f} ms")
+    print(
+        f"  exact ZOH of 1000 variants, batched numpy expm (the numpy kernel's; the numba "
+        f"kernel discretises per lane in its threads, included above): {1e3 * t_disc:.2f} ms"
+    )
 
     for n in (10_000, 100_000):
         An, Bn = variants(n, seed=2)
