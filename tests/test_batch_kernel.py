@@ -219,6 +219,40 @@ def test_results_do_not_depend_on_the_vector_width_and_fma_only_rounds(tmp_path)
     assert not np.array_equal(got["nofma"], got["default"], equal_nan=True)
 
 
+_CACHED_RUN = """
+import sys
+sys.path.insert(0, {tests!r})
+import numpy as np
+from auvdepth.batch import PlantBatch, simulate_batch
+from test_batch import PID, vehicles
+p = PlantBatch.from_plants(vehicles(20, spread=0.3, seed=5))
+d = PlantBatch(p.A, p.B, np.full(20, 0.234), p.output_index)
+kw = dict(t_end=5.0, dt=0.01, keep=[0, 19])
+got = []
+for batch in {order}:  # (each batch takes its own kernel variant)
+    res = simulate_batch(batch, PID, backend="numba", **kw)
+    ref = simulate_batch(batch, PID, backend="numpy", **kw)
+    np.testing.assert_allclose(res.depth, ref.depth, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(res.metrics.iae, ref.metrics.iae, rtol=1e-12)
+print("ok")
+"""
+
+
+@needs_numba
+def test_each_kernel_variant_has_its_own_entry_in_numbas_cache(tmp_path):
+    # numba keys a cached closure on its variables only, not on the globals it calls:
+    # a kernel that did not read its variant loaded another variant's code from the cache
+    env = os.environ | {"AUVDEPTH_NUMBA_CACHE": "1", "NUMBA_CACHE_DIR": str(tmp_path)}
+    for order in ("(p, d)", "(d, p)"):  # compiled and cached, then loaded from the cache
+        code = _CACHED_RUN.format(tests=os.path.dirname(__file__), order=order)
+        run = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600
+        )
+        assert run.returncode == 0, run.stderr[-3000:]
+        assert run.stdout.strip() == "ok"
+    assert list(tmp_path.rglob("*kernel4*.nbc"))  # the cache was used
+
+
 def test_a_changed_kernel_source_clears_only_the_kernels_cache_entries(tmp_path):
     # numba checks a cached function against its own file only; the kernels also bake in
     # constants of other modules, so a digest of all their sources guards the entries

@@ -1,9 +1,19 @@
-"""Compiled batch kernel for 4-state plants (internal; see :mod:`auvdepth._kernel_numba`):
-one fused pass over the lanes of a block per sample, specialised per batch."""
+"""Compiled batch kernel for 4-state plants (internal; see :mod:`auvdepth._kernel_numba`).
+
+The lanes of a block run in groups of ``W`` (one SIMD vector, :mod:`auvdepth._simd`),
+each group through all samples before the next, its whole state (plant coefficients,
+plant and controller state, streaming metrics) held in vector values, so in registers,
+across the time loop. Rare events (the final command step, a first 10 % / 90 % crossing,
+a lane leaving the divergence bound, a kept lane's sample) write the group's state to the
+block's work array and call the shared helpers of :mod:`auvdepth._kernel_block` for the
+group's lanes.
+"""
 
 from __future__ import annotations
 
 from typing import Any
+
+import numpy as np
 
 from ._batch_kernels import BLOCK
 from ._kernel_block import (  # work-array rows; helpers (rebound to compiled ones)
@@ -24,7 +34,6 @@ from ._kernel_block import (  # work-array rows; helpers (rebound to compiled on
     _IAE,
     _INT,
     _ISE,
-    _KEY_MAX,
     _LOUT,
     _NDZ,
     _NRM,
@@ -36,48 +45,95 @@ from ._kernel_block import (  # work-array rows; helpers (rebound to compiled on
     _SPR,
     _TH10,
     _TH90,
-    _U0,
-    _U1,
     _X,
     _Y0S,
     _YV,
     _finish_block,
-    _fma,
-    _from_order_key,
     _new_block,
-    _order_key,
     _record_crossings,
     _record_kept,
     _start_progress,
     _stop_diverged,
 )
+from ._simd import (
+    W,
+    envelope_update,
+    mand,
+    many,
+    mor,
+    vabs,
+    vadd,
+    veq,
+    vge,
+    vgt,
+    vload,
+    vlt,
+    vmul,
+    vne,
+    vneg,
+    vnlt,
+    vsel,
+    vstore,
+    vsub,
+)
+
+assert BLOCK % W == 0
 
 
-def _make_fused4(plain: bool, limited: bool, aw: int, on_error: bool, out: int) -> Any:
-    """The per-sample pass of a 4-state block, specialised (numba compiles the closure with
-    these constants) on
+def _make_group4(
+    plain: bool, limited: bool, aw: int, on_error: bool, out: int, tracked: bool
+) -> Any:
+    """All samples of one group of ``W`` lanes, specialised (numba compiles the closure
+    with these constants) on
 
     * ``plain``: no whole-sample input delay and gamma1 = 0 in the batch, so the held
-      inputs are a_k itself and nothing else (the ring and rows _U0, _U1 are not used);
+      input is a_k itself (no delay ring, no gamma1 term);
     * ``limited``: a finite rate limit (else the reachable set is the saturation range);
     * the anti-windup code ``aw``, the derivative's input and the output state ``out``
-      (``CI_ANTI_WINDUP``, ``CI_ON_ERROR``, ``CI_OUTPUT`` of ``_batch_kernels``).
+      (``CI_ANTI_WINDUP``, ``CI_ON_ERROR``, ``CI_OUTPUT`` of ``_batch_kernels``);
+    * ``tracked``: the tracked reference differs from the raw command (a pre-filter), so
+      the metrics' error rr - y is not the controller's r - y.
 
     The specialisations drop operations that would add or select nothing (gamma1 u1 = 0
-    changes at most the sign of a zero), so a lane gets the same bits in any block.
+    changes at most the sign of a zero), so a lane gets the same bits in any batch.
+    ``vfma`` is bound to :func:`auvdepth._simd.make_fma` for this host while the kernel
+    compiles (one rounding where the CPU has FMA, as ``_kernel_block._fma``).
     """
 
-    def fused4(
-        S: Any, cf: Any, ci: Any, r: float, rr: float, h: float, kf: float
-    ) -> tuple[int, int, int]:  # pragma: no cover - numba
-        """Sample k for all lanes of the block: controller, actuator, integral, streaming
-        metrics, progress towards the final command and x_{k+1}, per lane in that order.
+    def group4(
+        S: Any,
+        o: int,
+        ring: Any,
+        off0: Any,
+        gather: Any,
+        kept: Any,
+        keep_rows: Any,
+        has_kept: bool,
+        depth_keep: Any,
+        stern_keep: Any,
+        ref: Any,
+        raw: Any,
+        cf: Any,
+        k0: int,
+        env_lo: Any,
+        env_hi: Any,
+    ) -> None:  # pragma: no cover - numba
+        """Lanes o .. o + W - 1 of the block in ``S`` (set up by ``_new_block``) through
+        all samples, in the order of ``sampling._run_loop`` per lane: controller,
+        actuator, integral, streaming metrics, progress towards the final command and
+        x_{k+1}; their end state written back to ``S`` for ``_finish_block``.
 
-        Returns bit 0: a lane left the divergence bound; bit 1: a lane first reached 10 %
-        or 90 % (see ``_kernel_block._record_crossings``); and the order keys (``_order_key``)
-        of the smallest and largest y_k of the live lanes (the envelope). Products that
-        are summed use fused multiply-adds (``_kernel_block._fma``).
+        ``ring`` (L * BLOCK, row-major (L, BLOCK)) holds the applied angles of the last
+        L samples, ``off0[j]`` = L - n_j for the whole-sample delay n_j of lane j, and
+        ``gather`` is scratch for 2 W doubles (not used when ``plain``). ``env_lo``,
+        ``env_hi`` (K W) hold per sample the running min / max of y_k of each lane
+        position over the live lanes of the groups run so far
+        (``_simd.envelope_update``).
         """
+        B = BLOCK
+        K = ref.shape[0]
+        L = ring.shape[0] // B
+        dt = cf[0]
         kp = cf[1]
         ki_dt = cf[2]
         alpha = cf[3]
@@ -87,140 +143,254 @@ def _make_fused4(plain: bool, limited: bool, aw: int, on_error: bool, out: int) 
         band = cf[7]
         beta = cf[8]
         bound2 = cf[9]
+        final = cf[10]
+        sband = cf[11]
         sat_thr = cf[12]
-        B = BLOCK
-        bad = 0
-        crossed = 0
-        kmin = _KEY_MAX
-        kmax = -_KEY_MAX
-        for j in range(BLOCK):
-            y = S[_YV * B + j]
-            # envelope: an integer min/max reduction (vectorises; a float one does not)
-            key = _order_key(y)
-            live = S[_ALIVE * B + j] != 0.0
-            kmin = min(kmin, key if live else _KEY_MAX)
-            kmax = max(kmax, key if live else -_KEY_MAX)
+        # plant (reloaded when lanes diverge: _stop_diverged zeroes theirs)
+        p00 = vload(S, (_PH + 0) * B + o)
+        p01 = vload(S, (_PH + 1) * B + o)
+        p02 = vload(S, (_PH + 2) * B + o)
+        p03 = vload(S, (_PH + 3) * B + o)
+        p10 = vload(S, (_PH + 4) * B + o)
+        p11 = vload(S, (_PH + 5) * B + o)
+        p12 = vload(S, (_PH + 6) * B + o)
+        p13 = vload(S, (_PH + 7) * B + o)
+        p20 = vload(S, (_PH + 8) * B + o)
+        p21 = vload(S, (_PH + 9) * B + o)
+        p22 = vload(S, (_PH + 10) * B + o)
+        p23 = vload(S, (_PH + 11) * B + o)
+        p30 = vload(S, (_PH + 12) * B + o)
+        p31 = vload(S, (_PH + 13) * B + o)
+        p32 = vload(S, (_PH + 14) * B + o)
+        p33 = vload(S, (_PH + 15) * B + o)
+        g00 = vload(S, (_G0 + 0) * B + o)
+        g01 = vload(S, (_G0 + 1) * B + o)
+        g02 = vload(S, (_G0 + 2) * B + o)
+        g03 = vload(S, (_G0 + 3) * B + o)
+        g10 = vload(S, (_G1 + 0) * B + o)
+        g11 = vload(S, (_G1 + 1) * B + o)
+        g12 = vload(S, (_G1 + 2) * B + o)
+        g13 = vload(S, (_G1 + 3) * B + o)
+        x0 = vload(S, (_X + 0) * B + o)
+        x1 = vload(S, (_X + 1) * B + o)
+        x2 = vload(S, (_X + 2) * B + o)
+        x3 = vload(S, (_X + 3) * B + o)
+        y = vload(S, _YV * B + o)
+        alive = vne(vload(S, _ALIVE * B + o), 0.0)
+        ndz = vne(vload(S, _NDZ * B + o), 0.0)
+        # controller and actuator
+        der = vload(S, _DER * B + o)
+        spr = vload(S, _SPR * B + o)
+        ig = vload(S, _INT * B + o)
+        ap = vload(S, _AP * B + o)
+        # streaming metrics
+        iae = vload(S, _IAE * B + o)
+        ise = vload(S, _ISE * B + o)
+        peak = vload(S, _PEAK * B + o)
+        satt = vload(S, _SATT * B + o)
+        em = vsub(raw[0], y)
+        # progress (inert before the final command step: infinite thresholds); the
+        # next threshold to cross is min(TH10, TH90) (TH10 <= TH90, retired to +inf)
+        sg = vload(S, _SG * B + o)
+        ny0s = vneg(vload(S, _Y0S * B + o))
+        th10 = vload(S, _TH10 * B + o)
+        th90 = vload(S, _TH90 * B + o)
+        thn = vsel(vlt(th90, th10), th90, th10)
+        el = vload(S, _EL * B + o)
+        eh = vload(S, _EH * B + o)
+        emax = vload(S, _EMAX * B + o)
+        lout = vload(S, _LOUT * B + o)
+        eslast = vload(S, _ESLAST * B + o)
+        esafter = vload(S, _ESAFTER * B + o)
+        esv = vload(S, _ESV * B + o)
+        prev_out = veq(lout, -1.0)  # whether the previous sample was outside the band
+        # the trapezoids' first end (see _finish_block)
+        vstore(S, _AEP * B + o, vabs(em))
+        vstore(S, _SEP * B + o, vmul(em, em))
+        slot = 0
+        for k in range(K):
+            rr = raw[k]
+            kf = float(k)
+            if k == k0:
+                vstore(S, _YV * B + o, y)
+                _start_progress(S, final, sband, o, o + W)
+                sg = vload(S, _SG * B + o)
+                ny0s = vneg(vload(S, _Y0S * B + o))
+                th10 = vload(S, _TH10 * B + o)
+                th90 = vload(S, _TH90 * B + o)
+                thn = vsel(vlt(th90, th10), th90, th10)
+                el = vload(S, _EL * B + o)
+                eh = vload(S, _EH * B + o)
+                emax = vload(S, _EMAX * B + o)
+                lout = vload(S, _LOUT * B + o)
+                eslast = vload(S, _ESLAST * B + o)
+                esafter = vload(S, _ESAFTER * B + o)
+                prev_out = veq(lout, kf - 1.0)
+            if has_kept:
+                vstore(S, _YV * B + o, y)
+                _record_kept(S, _YV, kept, keep_rows, depth_keep, k, o, o + W)
+            envelope_update(env_lo, env_hi, k * W, y, alive)  # of the live lanes
             # controller and actuator (as sampling._run_loop)
-            e = r - y
-            s = e if on_error else -y
-            d = _fma(alpha, S[_DER * B + j], d_gain * (s - S[_SPR * B + j]))
-            S[_DER * B + j] = d
-            S[_SPR * B + j] = s
-            ig = S[_INT * B + j]
-            u = _fma(kp, e, ig) + d
-            ap = S[_AP * B + j]
+            e = vsub(ref[k], y)
+            s = e if on_error else vneg(y)
+            d = vfma(alpha, der, vmul(d_gain, vsub(s, spr)))
+            der = d
+            spr = s
+            u = vadd(vfma(kp, e, ig), d)
             if limited:
-                lo = ap - band
-                lo = -sat if lo < -sat else lo
-                hi = ap + band
-                hi = sat if hi > sat else hi
+                lo = vsub(ap, band)
+                lo = vsel(vlt(lo, -sat), -sat, lo)
+                hi = vadd(ap, band)
+                hi = vsel(vgt(hi, sat), sat, hi)
+                w = vsel(vlt(u, lo), lo, vsel(vgt(u, hi), hi, u))
             else:
-                lo = -sat
-                hi = sat
-            w = lo if u < lo else (hi if u > hi else u)
-            a = _fma(beta, w - ap, ap)
-            S[_AP * B + j] = a
+                w = vsel(vlt(u, -sat), -sat, vsel(vgt(u, sat), sat, u))
+            a = vfma(beta, vsub(w, ap), ap)
+            a_prev = ap
+            ap = a
             if aw == 1:  # back-calculation
-                ig = ig + _fma(aw_gain, w - u, ki_dt * e)
+                ig = vadd(ig, vfma(aw_gain, vsub(w, u), vmul(ki_dt, e)))
             elif aw == 2:  # conditional integration
-                ie = ki_dt * e
-                skip = (w != u) & (ie * (u - w) > 0.0)
-                ig = ig if skip else ig + ie
+                ie = vmul(ki_dt, e)
+                skip = mand(vne(w, u), vgt(vmul(ie, vsub(u, w)), 0.0))
+                ig = vsel(skip, ig, vadd(ig, ie))
             else:
-                ig = _fma(ki_dt, e, ig)
-            S[_INT * B + j] = ig
+                ig = vfma(ki_dt, e, ig)
             # streaming metrics: sums of |e|, e^2 and of the samples at the travel limit
-            # (the trapezoids on the uniform grid, see _finish_block; the caller keeps
-            # the first sample's |e|, e^2 and writes the last one's error)
-            em = rr - y
-            ae = abs(em)
-            S[_IAE * B + j] = S[_IAE * B + j] + ae
-            S[_ISE * B + j] = _fma(em, em, S[_ISE * B + j])
-            aa = abs(a)
-            pk = S[_PEAK * B + j]
-            S[_PEAK * B + j] = aa if aa > pk else pk
-            S[_SATT * B + j] = S[_SATT * B + j] + (1.0 if aa >= sat_thr else 0.0)
-            # progress p = (y - y0) / size as es = p |size| = (y - y0) sg, exactly (y sg
-            # and y0 sg are exact); compared with exact thresholds instead of dividing
-            es = _fma(y, S[_SG * B + j], -S[_Y0S * B + j])
-            S[_ESP * B + j] = S[_ESV * B + j]
-            S[_ESV * B + j] = es
-            emx = S[_EMAX * B + j]
-            S[_EMAX * B + j] = es if es > emx else emx
-            crossed |= 1 if (es >= S[_TH10 * B + j]) | (es >= S[_TH90 * B + j]) else 0
-            outside = (es > S[_EH * B + j]) | (es < S[_EL * B + j])
-            lout = S[_LOUT * B + j]
-            after = (not outside) & (lout == kf - 1.0)
-            S[_ESAFTER * B + j] = es if after else S[_ESAFTER * B + j]
-            S[_ESLAST * B + j] = es if outside else S[_ESLAST * B + j]
-            S[_LOUT * B + j] = kf if outside else lout
-            # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1}
+            em = vsub(rr, y) if tracked else e
+            iae = vadd(iae, vabs(em))
+            ise = vfma(em, em, ise)
+            aa = vabs(a)
+            peak = vsel(vgt(aa, peak), aa, peak)
+            satt = vsel(vge(aa, sat_thr), vadd(satt, 1.0), satt)
+            # progress es = (y - y0) sg, compared with exact thresholds
+            es = vfma(y, sg, ny0s)
+            esp = esv
+            esv = es
+            emax = vsel(vgt(es, emax), es, emax)
+            crossed = many(vge(es, thn))
+            outside = mor(vgt(es, eh), vlt(es, el))
+            # es of the sample after the last one outside: the latest es whose sample
+            # follows one outside
+            esafter = vsel(prev_out, es, esafter)
+            prev_out = outside
+            eslast = vsel(outside, es, eslast)
+            lout = vsel(outside, kf, lout)
+            # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1} (zero before t_0:
+            # the ring's slots not yet written)
             if plain:
                 w0 = a
-                w1 = 0.0
+                w1 = a
             else:
-                nd_zero = S[_NDZ * B + j] != 0.0  # a_k is computed here, not in the ring
-                w0 = S[_U0 * B + j]  # (loaded unconditionally: a conditional load
-                w1 = S[_U1 * B + j]  # blocks vectorising)
-                w0 = a if nd_zero else w0
-                w1 = ap if nd_zero else w1
-            a0 = S[(_X + 0) * B + j]
-            a1 = S[(_X + 1) * B + j]
-            a2 = S[(_X + 2) * B + j]
-            a3 = S[(_X + 3) * B + j]
-            v0 = S[(_PH + 0) * B + j] * a0
-            v0 = _fma(S[(_PH + 1) * B + j], a1, v0)
-            v0 = _fma(S[(_PH + 2) * B + j], a2, v0)
-            v0 = _fma(S[(_PH + 3) * B + j], a3, v0)
-            v0 = _fma(S[(_G0 + 0) * B + j], w0, v0)
-            v1 = S[(_PH + 4) * B + j] * a0
-            v1 = _fma(S[(_PH + 5) * B + j], a1, v1)
-            v1 = _fma(S[(_PH + 6) * B + j], a2, v1)
-            v1 = _fma(S[(_PH + 7) * B + j], a3, v1)
-            v1 = _fma(S[(_G0 + 1) * B + j], w0, v1)
-            v2 = S[(_PH + 8) * B + j] * a0
-            v2 = _fma(S[(_PH + 9) * B + j], a1, v2)
-            v2 = _fma(S[(_PH + 10) * B + j], a2, v2)
-            v2 = _fma(S[(_PH + 11) * B + j], a3, v2)
-            v2 = _fma(S[(_G0 + 2) * B + j], w0, v2)
-            v3 = S[(_PH + 12) * B + j] * a0
-            v3 = _fma(S[(_PH + 13) * B + j], a1, v3)
-            v3 = _fma(S[(_PH + 14) * B + j], a2, v3)
-            v3 = _fma(S[(_PH + 15) * B + j], a3, v3)
-            v3 = _fma(S[(_G0 + 3) * B + j], w0, v3)
+                for j in range(W):
+                    i0 = slot + off0[o + j]
+                    i0 = i0 - L if i0 >= L else i0
+                    i1 = i0 - 1 if i0 > 0 else L - 1
+                    gather[j] = ring[i0 * B + o + j]
+                    gather[W + j] = ring[i1 * B + o + j]
+                w0 = vsel(ndz, a, vload(gather, 0))
+                w1 = vsel(ndz, a_prev, vload(gather, W))
+                vstore(ring, slot * B + o, a)
+                slot = slot + 1 if slot + 1 < L else 0
+            v0 = vfma(g00, w0, vfma(p03, x3, vfma(p02, x2, vfma(p01, x1, vmul(p00, x0)))))
+            v1 = vfma(g01, w0, vfma(p13, x3, vfma(p12, x2, vfma(p11, x1, vmul(p10, x0)))))
+            v2 = vfma(g02, w0, vfma(p23, x3, vfma(p22, x2, vfma(p21, x1, vmul(p20, x0)))))
+            v3 = vfma(g03, w0, vfma(p33, x3, vfma(p32, x2, vfma(p31, x1, vmul(p30, x0)))))
             if not plain:
-                v0 = _fma(S[(_G1 + 0) * B + j], w1, v0)
-                v1 = _fma(S[(_G1 + 1) * B + j], w1, v1)
-                v2 = _fma(S[(_G1 + 2) * B + j], w1, v2)
-                v3 = _fma(S[(_G1 + 3) * B + j], w1, v3)
-            S[(_X + 0) * B + j] = v0
-            S[(_X + 1) * B + j] = v1
-            S[(_X + 2) * B + j] = v2
-            S[(_X + 3) * B + j] = v3
-            nr = _fma(v3, v3, _fma(v2, v2, _fma(v1, v1, v0 * v0)))
-            S[_NRM * B + j] = nr
-            bad |= 0 if nr < bound2 else 1
+                v0 = vfma(g10, w1, v0)
+                v1 = vfma(g11, w1, v1)
+                v2 = vfma(g12, w1, v2)
+                v3 = vfma(g13, w1, v3)
+            x0 = v0
+            x1 = v1
+            x2 = v2
+            x3 = v3
+            nr = vfma(v3, v3, vfma(v2, v2, vfma(v1, v1, vmul(v0, v0))))
             if out == 0:
-                S[_YV * B + j] = v0
+                y = v0
             elif out == 1:
-                S[_YV * B + j] = v1
+                y = v1
             elif out == 2:
-                S[_YV * B + j] = v2
+                y = v2
             else:
-                S[_YV * B + j] = v3
-        return bad | (crossed << 1), kmin, kmax
+                y = v3
+            if crossed:  # rare: a lane first reached 10 % or 90 %
+                vstore(S, _ESV * B + o, esv)
+                vstore(S, _ESP * B + o, esp)
+                tprev = (k - 1) * dt
+                h = k * dt - tprev if k > 0 else 0.0
+                _record_crossings(S, tprev, h, o, o + W)
+                th10 = vload(S, _TH10 * B + o)
+                th90 = vload(S, _TH90 * B + o)
+                thn = vsel(vlt(th90, th10), th90, th10)
+            if has_kept:
+                vstore(S, _AP * B + o, a)
+                _record_kept(S, _AP, kept, keep_rows, stern_keep, k, o, o + W)
+            if k == K - 1:
+                break
+            if many(vnlt(nr, bound2)):  # rare: lanes left the divergence bound
+                vstore(S, (_X + 0) * B + o, x0)
+                vstore(S, (_X + 1) * B + o, x1)
+                vstore(S, (_X + 2) * B + o, x2)
+                vstore(S, (_X + 3) * B + o, x3)
+                vstore(S, _YV * B + o, y)
+                vstore(S, _NRM * B + o, nr)
+                _stop_diverged(S, bound2, (k + 1) * dt, o, o + W)
+                p00 = vload(S, (_PH + 0) * B + o)
+                p01 = vload(S, (_PH + 1) * B + o)
+                p02 = vload(S, (_PH + 2) * B + o)
+                p03 = vload(S, (_PH + 3) * B + o)
+                p10 = vload(S, (_PH + 4) * B + o)
+                p11 = vload(S, (_PH + 5) * B + o)
+                p12 = vload(S, (_PH + 6) * B + o)
+                p13 = vload(S, (_PH + 7) * B + o)
+                p20 = vload(S, (_PH + 8) * B + o)
+                p21 = vload(S, (_PH + 9) * B + o)
+                p22 = vload(S, (_PH + 10) * B + o)
+                p23 = vload(S, (_PH + 11) * B + o)
+                p30 = vload(S, (_PH + 12) * B + o)
+                p31 = vload(S, (_PH + 13) * B + o)
+                p32 = vload(S, (_PH + 14) * B + o)
+                p33 = vload(S, (_PH + 15) * B + o)
+                g00 = vload(S, (_G0 + 0) * B + o)
+                g01 = vload(S, (_G0 + 1) * B + o)
+                g02 = vload(S, (_G0 + 2) * B + o)
+                g03 = vload(S, (_G0 + 3) * B + o)
+                g10 = vload(S, (_G1 + 0) * B + o)
+                g11 = vload(S, (_G1 + 1) * B + o)
+                g12 = vload(S, (_G1 + 2) * B + o)
+                g13 = vload(S, (_G1 + 3) * B + o)
+                x0 = vload(S, (_X + 0) * B + o)
+                x1 = vload(S, (_X + 1) * B + o)
+                x2 = vload(S, (_X + 2) * B + o)
+                x3 = vload(S, (_X + 3) * B + o)
+                y = vload(S, _YV * B + o)
+                alive = vne(vload(S, _ALIVE * B + o), 0.0)
+        # what _finish_block reads (the rest is in S already)
+        vstore(S, _AP * B + o, ap)
+        vstore(S, _EV * B + o, em)  # the last sample's error
+        vstore(S, _IAE * B + o, iae)
+        vstore(S, _ISE * B + o, ise)
+        vstore(S, _PEAK * B + o, peak)
+        vstore(S, _SATT * B + o, satt)
+        vstore(S, _EMAX * B + o, emax)
+        vstore(S, _LOUT * B + o, lout)
+        vstore(S, _ESLAST * B + o, eslast)
+        vstore(S, _ESAFTER * B + o, esafter)
 
-    return fused4
+    return group4
 
 
-def _make_kernel4(variant: tuple[bool, bool, int, bool, int]) -> Any:
-    """The block kernel for 4-state plants around the :func:`_make_fused4` pass of
+def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool]) -> Any:
+    """The block kernel for 4-state plants around the :func:`_make_group4` loop of
     ``variant`` (its arguments), which ``_kernel_numba.compiled_kernel`` binds to
-    ``_FUSED4`` while this kernel compiles (the kernel's cache key holds ``variant``).
+    ``_GROUP4`` while this kernel compiles (the kernel's cache key holds ``variant``).
 
-    Same arguments and outputs as ``_kernel_general._numba_block_kernel``; each sample is
-    one call of the pass (plus the delay ring when it is not ``plain``), so every lane
-    goes through the same code whatever its block.
+    Same arguments and outputs as ``_kernel_general._numba_block_kernel``. A lane's
+    arithmetic does not depend on its group, block or batch.
+
+    The kernel must read ``variant`` (a closure variable): numba's cache keys a closure
+    on its variables' values, and the kernel's code includes the group loop it calls.
     """
 
     def kernel4(
@@ -245,12 +415,18 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int]) -> Any:
         B = BLOCK
         K = ref.shape[0]
         dt = cf[0]
-        bound2 = cf[9]
         k0 = ci[3]
+        gather = np.zeros(2 * W)
+        off0 = np.zeros(B, dtype=np.int64)
+        env_lo = np.full(K * W, np.inf)
+        env_hi = np.full(K * W, -np.inf)
         for b0 in range(lane_lo, lane_hi, BLOCK):
             m = min(BLOCK, lane_hi - b0)
             S, ndl, ring, kept, keep_rows = _new_block(b0, m, nd, keep_slot)
             L = ring.shape[0]
+            if not plain:  # ring positions of the delayed inputs (see group4)
+                for j in range(B):
+                    off0[j] = L - ndl[j]
             for i in range(4):
                 for j in range(m):
                     S[(_G0 + i) * B + j] = gamma0[i, b0 + j]
@@ -258,53 +434,39 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int]) -> Any:
                 for q in range(4):
                     for j in range(m):
                         S[(_PH + 4 * i + q) * B + j] = phi[i, q, b0 + j]
-            for k in range(K):
-                tk = k * dt
-                tprev = (k - 1) * dt
-                h = tk - tprev if k > 0 else 0.0
-                rr = raw[k]
-                kf = float(k)
-                slot = k % L
-                if k == k0:
-                    _start_progress(S, cf[10], cf[11])
-                # held inputs a_{k-n}, a_{k-n-1}, zero before t_0 (lanes without a
-                # whole-sample delay take a_k, a_{k-1} inside the pass; a plain pass
-                # needs neither the ring nor these rows)
-                if not plain:
-                    for j in range(B):
-                        n0 = ndl[j]
-                        i0 = (slot - n0) % L
-                        i1 = (slot - n0 - 1) % L
-                        S[_U0 * B + j] = ring[i0, j] if k - n0 >= 0 else 0.0
-                        S[_U1 * B + j] = ring[i1, j] if k - n0 - 1 >= 0 else 0.0
-                _record_kept(S, _YV, kept, keep_rows, depth_keep, k)
-                if k == 0:  # the trapezoids' first end (see _finish_block)
-                    for j in range(B):
-                        e = rr - S[_YV * B + j]
-                        S[_AEP * B + j] = abs(e)
-                        S[_SEP * B + j] = e * e
-                if k == K - 1:
-                    for j in range(B):
-                        S[_EV * B + j] = rr - S[_YV * B + j]
-                flags, kmin, kmax = _FUSED4(S, cf, ci, ref[k], rr, h, kf)
-                if kmin != _KEY_MAX:  # some lane is live
-                    mn = _from_order_key(kmin)
-                    mx = _from_order_key(kmax)
-                    env_min[k] = mn if mn < env_min[k] else env_min[k]
-                    env_max[k] = mx if mx > env_max[k] else env_max[k]
-                if not plain:
-                    for j in range(B):
-                        ring[slot, j] = S[_AP * B + j]
-                if flags & 2:
-                    _record_crossings(S, tprev, h)
-                _record_kept(S, _AP, kept, keep_rows, stern_keep, k)
-                if k == K - 1:
-                    break
-                if flags & 1:  # rare: lanes left the divergence bound
-                    _stop_diverged(S, bound2, (k + 1) * dt)
+            flat = ring.reshape(L * B)
+            for o in range(0, m, W):
+                has_kept = False
+                for c in range(kept.shape[0]):
+                    has_kept = has_kept or o <= kept[c] < o + W
+                _GROUP4(
+                    S,
+                    o,
+                    flat,
+                    off0,
+                    gather,
+                    kept,
+                    keep_rows,
+                    has_kept,
+                    depth_keep,
+                    stern_keep,
+                    ref,
+                    raw,
+                    cf,
+                    k0,
+                    env_lo,
+                    env_hi,
+                )
             _finish_block(S, metrics, b0, m, K, k0, dt, cf[11], ci[4] != 0, cf[12])
+        for k in range(K):  # the envelope of the lanes run here
+            for i in range(W):
+                mn = env_lo[k * W + i]
+                mx = env_hi[k * W + i]
+                env_min[k] = mn if mn < env_min[k] else env_min[k]
+                env_max[k] = mx if mx > env_max[k] else env_max[k]
 
     return kernel4
 
 
-_FUSED4: Any = None  # the pass a _make_kernel4 kernel calls; bound while it compiles
+_GROUP4: Any = None  # the loop a _make_kernel4 kernel calls; bound while it compiles
+vfma: Any = None  # bound to _simd.make_fma(host has FMA) while a kernel compiles

@@ -120,22 +120,25 @@ def _new_block(
 
 
 def _record_kept(
-    S: Any, row: int, kept: Any, keep_rows: Any, series: Any, k: int
+    S: Any, row: int, kept: Any, keep_rows: Any, series: Any, k: int, j0: int, j1: int
 ) -> None:  # pragma: no cover - numba
-    """Sample k of row ``row`` (y or the applied angle) of the kept live lanes into
-    ``series`` (the kept lanes' rows ``keep_rows``)."""
+    """Sample k of row ``row`` (y or the applied angle) of the kept live lanes among
+    j0 .. j1 - 1 into ``series`` (the kept lanes' rows ``keep_rows``)."""
     B = BLOCK
     for c in range(kept.shape[0]):
         j = kept[c]
-        if S[_ALIVE * B + j] != 0.0:
+        if j0 <= j < j1 and S[_ALIVE * B + j] != 0.0:
             series[keep_rows[c], k] = S[row * B + j]
 
 
-def _stop_diverged(S: Any, bound2: float, t: float) -> None:  # pragma: no cover - numba
-    """Rare: the lanes whose |x|^2 (row _NRM) left the bound are marked dead at time t
-    (the first time) and made inert: every row below _NRM (plant, state, output) zeroed."""
+def _stop_diverged(
+    S: Any, bound2: float, t: float, j0: int, j1: int
+) -> None:  # pragma: no cover - numba
+    """Rare: the lanes among j0 .. j1 - 1 whose |x|^2 (row _NRM) left the bound are marked
+    dead at time t (the first time) and made inert: every row below _NRM (plant, state,
+    output) zeroed."""
     B = BLOCK
-    for j in range(B):
+    for j in range(j0, j1):
         if not (S[_NRM * B + j] < bound2):
             if S[_ALIVE * B + j] != 0.0:
                 S[_ALIVE * B + j] = 0.0
@@ -221,11 +224,14 @@ def _fma(a: float, b: float, c: float) -> float:
     return a * b + c
 
 
-def _start_progress(S: Any, final: float, sband: float) -> None:  # pragma: no cover - numba
-    """At the final command step: y0, size, the exact thresholds of the progress metrics,
-    and the progress records reset (they ran inert before, with infinite thresholds)."""
+def _start_progress(
+    S: Any, final: float, sband: float, j0: int, j1: int
+) -> None:  # pragma: no cover - numba
+    """At the final command step, for lanes j0 .. j1 - 1: y0, size, the exact thresholds of
+    the progress metrics, and the progress records reset (they ran inert before, with
+    infinite thresholds)."""
     B = BLOCK
-    for j in range(B):
+    for j in range(j0, j1):
         y = S[_YV * B + j]
         S[_Y0 * B + j] = y
         sz = final - y
@@ -310,12 +316,14 @@ def band_edges(s: float, band: float) -> tuple[float, float]:
     return lo, hi
 
 
-def _record_crossings(S: Any, tprev: float, h: float) -> None:  # pragma: no cover - numba
-    """Rare: lanes whose progress first reached 10 % or 90 % at this sample get the
-    crossing time interpolated between this sample and the one before (as
+def _record_crossings(
+    S: Any, tprev: float, h: float, j0: int, j1: int
+) -> None:  # pragma: no cover - numba
+    """Rare: lanes among j0 .. j1 - 1 whose progress first reached 10 % or 90 % at this
+    sample get the crossing time interpolated between this sample and the one before (as
     :func:`auvdepth.metrics.step_metrics`), and their threshold is retired (+inf)."""
     B = BLOCK
-    for j in range(BLOCK):
+    for j in range(j0, j1):
         es = S[_ESV * B + j]
         if es >= S[_TH10 * B + j] or es >= S[_TH90 * B + j]:
             a_s = abs(S[_SIZE * B + j])

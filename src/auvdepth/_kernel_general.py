@@ -180,7 +180,7 @@ def _numba_block_kernel(
                 mx = emax[v] if emax[v] > mx else mx
             env_min[k] = mn
             env_max[k] = mx
-            _record_kept(S, _YV, kept, keep_rows, depth_keep, k)
+            _record_kept(S, _YV, kept, keep_rows, depth_keep, k, 0, B)
             # controller and actuator, in the order of sampling._run_loop
             for j in range(BLOCK):
                 y = yv[j]
@@ -228,7 +228,7 @@ def _numba_block_kernel(
                 sat_time[j] += h * lim_prev[j]
                 lim_prev[j] = 1.0 if aa >= sat_thr else 0.0
             if k == k0:  # progress p = (y - y0) / size towards the final command
-                _start_progress(S, final, sband)
+                _start_progress(S, final, sband, 0, B)
             if k >= k0:
                 kf = float(k)
                 crossed = 0
@@ -244,8 +244,8 @@ def _numba_block_kernel(
                     es_last[j] = es if outside else es_last[j]
                     last_out[j] = kf if outside else last_out[j]
                 if crossed:
-                    _record_crossings(S, tprev, h)
-            _record_kept(S, _AP, kept, keep_rows, stern_keep, k)
+                    _record_crossings(S, tprev, h, 0, B)
+            _record_kept(S, _AP, kept, keep_rows, stern_keep, k, 0, B)
             if k == K - 1:
                 break
             # delayed held inputs a_{k-n}, a_{k-n-1} (zero before t_0)
@@ -298,7 +298,7 @@ def _numba_block_kernel(
                 for j in range(BLOCK):
                     yv[j] = xo[j]
             if bad:  # rare: lanes left the divergence bound; their plant here too
-                _stop_diverged(S, bound2, (k + 1) * dt)
+                _stop_diverged(S, bound2, (k + 1) * dt, 0, B)
                 for j in range(BLOCK):
                     if alive[j] == 0.0:
                         for i in range(n):

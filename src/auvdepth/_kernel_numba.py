@@ -5,13 +5,15 @@ Same arguments and outputs as ``_batch_kernels.run_numpy``, for the lanes
 use and cached on disk by numba (``AUVDEPTH_NUMBA_CACHE=0`` disables the cache); numba is
 optional.
 
-Two kernels: :mod:`auvdepth._kernel4` for 4-state plants (the vehicles; one fused pass
-over the lanes of a block per sample, specialised per batch on its input delays, rate
-limit, anti-windup, derivative input and output) and :mod:`auvdepth._kernel_general` for
-any other state size (IPDT models, transfer functions; a sequence of short passes). Both
-keep a block's lane state in the rows of one flat array (:mod:`auvdepth._kernel_block`)
-and vectorise over the lanes; on AVX-512 hosts LLVM is told to use 512-bit vectors
-(:func:`_forced_vector_width`). The progress metrics (rise, settling, overshoot) compare
+Two kernels: :mod:`auvdepth._kernel4` for 4-state plants (the vehicles; groups of 8
+lanes, each through all samples with its state in explicit SIMD vectors,
+:mod:`auvdepth._simd`, specialised per batch on its input delays, rate limit,
+anti-windup, derivative input and output) and :mod:`auvdepth._kernel_general` for any
+other state size (IPDT models, transfer functions; a sequence of short passes over the
+lanes of a block per sample, vectorised by LLVM; on AVX-512 hosts it is told to use
+512-bit vectors, :func:`_forced_vector_width`). Both keep a block's lane state in the
+rows of one flat array (:mod:`auvdepth._kernel_block`) between rare events. The progress
+metrics (rise, settling, overshoot) compare
 ``(y - y0) sign(size)`` with exact per-lane thresholds (``first_reaching``,
 ``band_edges``) instead of dividing by the step size at every sample: the same
 decisions, bit for bit. :mod:`auvdepth._kernel_zoh` discretises the plants of each
@@ -32,7 +34,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from . import _batch_kernels, _kernel4, _kernel_block, _kernel_general, _kernel_zoh
+from . import _batch_kernels, _kernel_block, _kernel_general
 from ._kernel_block import (  # noqa: F401 - re-exported for the tests
     _from_order_key,
     _order_key,
@@ -192,15 +194,23 @@ def _bind_bit_intrinsics() -> None:
         ("_fma", fma),
     ):
         _rebind(name, numba.njit(nogil=True, cache=_CACHE, error_model="numpy")(fn))
+    from . import _kernel4, _simd
+
+    _kernel4.vfma = _simd.make_fma(_host_feature("fma"))
 
 
-_KERNEL_MODULES = (_kernel_block, _kernel_general, _kernel4, _kernel_zoh)
+def _kernel_modules() -> tuple[Any, ...]:
+    """The modules the compiled kernels are built from (``_kernel4``, ``_kernel_zoh`` and
+    ``_simd`` need numba, so they are imported here, not with this module)."""
+    from . import _kernel4, _kernel_zoh, _simd
+
+    return (_kernel_block, _kernel_general, _kernel4, _kernel_zoh, _simd)
 
 
 def _rebind(name: str, compiled: Any) -> None:
     """Point every kernel module's global ``name`` at ``compiled`` (numba resolves the
     functions a kernel calls through its module's globals when it compiles)."""
-    for module in _KERNEL_MODULES:
+    for module in _kernel_modules():
         if name in vars(module):
             PYTHON_FUNCTIONS.setdefault(name, getattr(module, name))
             setattr(module, name, compiled)
@@ -209,7 +219,7 @@ def _rebind(name: str, compiled: Any) -> None:
 def _kernel_sources_digest() -> str:
     """SHA-256 of the sources the compiled kernels are built from."""
     h = hashlib.sha256()
-    for module in (_batch_kernels, *_KERNEL_MODULES, sys.modules[__name__]):
+    for module in (_batch_kernels, *_kernel_modules(), sys.modules[__name__]):
         h.update(Path(module.__file__ or "").read_bytes())
     return h.hexdigest()
 
@@ -275,11 +285,14 @@ def _jit(numba: Any) -> Any:
     )
 
 
-def compiled_kernel(args: tuple[Any, ...], plain: bool, limited: bool) -> Any:
+def compiled_kernel(
+    args: tuple[Any, ...], plain: bool, limited: bool, tracked: bool = True
+) -> Any:
     """The numba-compiled block kernel for these call arguments.
 
-    For 4-state plants :func:`_make_kernel4` with the pass for ``plain``, ``limited`` and
-    the settings in ``ci`` (``args[7]``), else :func:`_numba_block_kernel`. Compiled (or
+    For 4-state plants :func:`_make_kernel4` with the group loop for ``plain``,
+    ``limited``, ``tracked`` and the settings in ``ci`` (``args[7]``), else
+    :func:`_numba_block_kernel`. Compiled (or
     loaded from numba's on-disk cache) on first use of each variant, with the vector
     width of :func:`_forced_vector_width`.
     """
@@ -287,7 +300,7 @@ def compiled_kernel(args: tuple[Any, ...], plain: bool, limited: bool) -> Any:
 
     n = args[0].shape[0]
     ci = args[7]
-    variant = (plain, limited, int(ci[2]), bool(ci[1] != 0), int(ci[0]))
+    variant = (plain, limited, int(ci[2]), bool(ci[1] != 0), int(ci[0]), tracked)
     key: Any = variant if n == 4 else "any"
     with _LOCK:
         _bind_helpers()
@@ -295,7 +308,9 @@ def compiled_kernel(args: tuple[Any, ...], plain: bool, limited: bool) -> Any:
         if kernel is None:
             with _llvm_vector_width(_forced_vector_width()):
                 if n == 4:
-                    _kernel4._FUSED4 = _jit(numba)(_kernel4._make_fused4(*variant))
+                    from . import _kernel4
+
+                    _kernel4._GROUP4 = _jit(numba)(_kernel4._make_group4(*variant))
                     kernel = _jit(numba)(_kernel4._make_kernel4(variant))
                 else:
                     kernel = _jit(numba)(_kernel_general._numba_block_kernel)
@@ -314,6 +329,8 @@ def compiled_zoh() -> Any:
     with _LOCK:
         if _ZOH is None:
             import numba
+
+            from . import _kernel_zoh
 
             _bind_helpers()
             _rebind("_expm_aug", _jit(numba)(_kernel_zoh._expm_aug))

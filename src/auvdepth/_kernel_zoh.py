@@ -8,51 +8,77 @@ from typing import Any
 
 import numpy as np
 
+from ._simd import W, vadd, vgt, vload, vmul, vsel, vsplat, vstore
 
-def _expm_aug(A: Any, B: Any, h: float, taylor: int) -> Any:  # pragma: no cover - numba
-    """e^{M h} for M = [[A, B], [0, 0]], as ``batch_discretize._expm_batch`` computes it for one
-    matrix (scaling to 1-norm <= 1/2, Taylor polynomial of degree ``taylor`` in Horner
-    form, squaring)."""
-    n = A.shape[0]
+
+def _expm_aug(
+    A: Any, B: Any, h: Any, g0: int, m: int, taylor: int, M: Any, E: Any, T: Any
+) -> Any:  # pragma: no cover - numba
+    """e^{M_w h_w} for M_w = [[A_w, B_w], [0, 0]], plants w = g0 .. g0 + m - 1 (m <= W),
+    the algorithm of ``batch_discretize._expm_batch`` for each (scaling to 1-norm <= 1/2,
+    Taylor polynomial of degree ``taylor`` in Horner form, squaring), W plants at once in
+    SIMD vectors (:mod:`auvdepth._simd`): the work arrays M, E, T hold entry (i, q) of
+    plant w at ((n + 1) i + q) W + w. Returns E or T.
+
+    Each plant gets its own scaling and number of squarings and the same operations
+    whatever the others (padding lanes: M = 0). The last row of M is zero, so that of
+    every Horner iterate and square is exactly (0, ..., 0, 1): only the first n rows are
+    computed. The Horner step multiplies by 1 / k instead of dividing (a rounding apart
+    from the numpy version, whose results it matches to 1e-13, tested).
+    """
+    n = A.shape[1]
     p = n + 1
-    M = np.zeros((p, p))
-    for i in range(n):
-        for q in range(n):
-            M[i, q] = A[i, q] * h
-        M[i, n] = B[i] * h
-    norm = 0.0
-    for q in range(p):
-        col = 0.0
-        for i in range(p):
-            col += abs(M[i, q])
-        norm = max(norm, col)
-    s = 0
-    if norm > 0.5:
-        s = int(np.ceil(np.log2(norm / 0.5)))
-    scale = np.ldexp(1.0, -s)
+    M[:] = 0.0
+    for w in range(m):
+        g = g0 + w
+        for i in range(n):
+            for q in range(n):
+                M[(p * i + q) * W + w] = A[g, i, q] * h[g]
+            M[(p * i + n) * W + w] = B[g, i] * h[g]
+    s = np.zeros(W)  # squarings per plant (a float, to compare in SIMD)
+    s_max = 0
+    for w in range(m):
+        norm = 0.0
+        for q in range(p):
+            col = 0.0
+            for i in range(p):
+                col += abs(M[(p * i + q) * W + w])
+            norm = max(norm, col)
+        if norm > 0.5:
+            sw = int(np.ceil(np.log2(norm / 0.5)))
+            s[w] = sw
+            s_max = max(s_max, sw)
+            scale = np.ldexp(1.0, -sw)
+            for i in range(n):
+                for q in range(p):
+                    M[(p * i + q) * W + w] *= scale
+    inv = 1.0 / taylor
     for i in range(p):
         for q in range(p):
-            M[i, q] *= scale
-    E = np.zeros((p, p))
-    T = np.zeros((p, p))
-    for i in range(p):
-        for q in range(p):
-            E[i, q] = (1.0 if i == q else 0.0) + M[i, q] / taylor
+            one = 1.0 if i == q else 0.0
+            x = (p * i + q) * W
+            vstore(E, x, vadd(one, vmul(vload(M, x), inv)))
+            vstore(T, x, vsplat(one))  # (row n of T: e_n)
     for k in range(taylor - 1, 0, -1):
-        for i in range(p):
+        inv = 1.0 / k
+        for i in range(n):
             for q in range(p):
-                acc = 0.0
+                acc = vsplat(0.0)
                 for r in range(p):
-                    acc += M[i, r] * E[r, q]
-                T[i, q] = (1.0 if i == q else 0.0) + acc / k
+                    acc = vadd(acc, vmul(vload(M, (p * i + r) * W), vload(E, (p * r + q) * W)))
+                one = 1.0 if i == q else 0.0
+                vstore(T, (p * i + q) * W, vadd(one, vmul(acc, inv)))
         E, T = T, E
-    for _ in range(s):
-        for i in range(p):
+    sv = vload(s, 0)
+    for j in range(s_max):  # plant w squares s[w] times
+        more = vgt(sv, float(j))
+        for i in range(n):
             for q in range(p):
-                acc = 0.0
+                acc = vsplat(0.0)
                 for r in range(p):
-                    acc += E[i, r] * E[r, q]
-                T[i, q] = acc
+                    acc = vadd(acc, vmul(vload(E, (p * i + r) * W), vload(E, (p * r + q) * W)))
+                x = (p * i + q) * W
+                vstore(T, x, vsel(more, acc, vload(E, x)))
         E, T = T, E
     return E
 
@@ -73,24 +99,34 @@ def zoh_lanes(
     gamma1 (n, N); a fractional input delay splits the sample at h_early (> 0), as
     ``batch_discretize.discretize_batch`` does."""
     n = A.shape[1]
-    for g in range(lo, hi):
-        E = _expm_aug(A[g], B[g], h_late[g], taylor)
-        if h_early[g] > 0.0:
-            F = _expm_aug(A[g], B[g], h_early[g], taylor)
-            for i in range(n):
-                for q in range(n):
-                    acc = 0.0
+    p = n + 1
+    work = np.zeros((6, p * p * W))
+    for g0 in range(lo, hi, W):
+        m = min(W, hi - g0)
+        E = _expm_aug(A, B, h_late, g0, m, taylor, work[0], work[1], work[2])
+        F = E
+        split = False
+        for w in range(m):
+            split = split or h_early[g0 + w] > 0.0
+        if split:
+            F = _expm_aug(A, B, h_early, g0, m, taylor, work[3], work[4], work[5])
+        for w in range(m):
+            g = g0 + w
+            if h_early[g] > 0.0:
+                for i in range(n):
+                    for q in range(n):
+                        a = 0.0
+                        for r in range(n):
+                            a += E[(p * i + r) * W + w] * F[(p * r + q) * W + w]
+                        phi[i, q, g] = a
+                    a = 0.0
                     for r in range(n):
-                        acc += E[i, r] * F[r, q]
-                    phi[i, q, g] = acc
-                acc = 0.0
-                for r in range(n):
-                    acc += E[i, r] * F[r, n]
-                gamma1[i, g] = acc
-                gamma0[i, g] = E[i, n]
-        else:
-            for i in range(n):
-                for q in range(n):
-                    phi[i, q, g] = E[i, q]
-                gamma0[i, g] = E[i, n]
-                gamma1[i, g] = 0.0
+                        a += E[(p * i + r) * W + w] * F[(p * r + n) * W + w]
+                    gamma1[i, g] = a
+                    gamma0[i, g] = E[(p * i + n) * W + w]
+            else:
+                for i in range(n):
+                    for q in range(n):
+                        phi[i, q, g] = E[(p * i + q) * W + w]
+                    gamma0[i, g] = E[(p * i + n) * W + w]
+                    gamma1[i, g] = 0.0

@@ -565,8 +565,9 @@ def _run_numba(
     # rate-limited pass only when there is a rate limit
     plain = not np.any(args[3]) and not np.any(zoh[3] > 0.0)
     limited = bool(args[6][kern.CF_BAND] < np.inf)
+    tracked = not np.array_equal(args[4], args[5])  # a pre-filtered reference
     kernel = _kernel_numba.compiled_kernel(
-        (*args, 0, N, metrics, depth, stern, env_min, env_max), plain, limited
+        (*args, 0, N, metrics, depth, stern, env_min, env_max), plain, limited, tracked
     )
     discretize = _kernel_numba.compiled_zoh()
     phi, g0, g1 = args[:3]
