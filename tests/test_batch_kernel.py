@@ -86,7 +86,7 @@ def test_compiled_zoh_equals_the_batched_numpy_one(delay, dt):
     ref = discretize_batch(A, B, dt, delay)
     steps, frac, h_late = _split_delays(8, delay, dt)
     phi, g0, g1 = np.empty((4, 4, 8)), np.empty((4, 8)), np.empty((4, 8))
-    kn.compiled_zoh()(A, B, h_late, frac * dt, 0, 8, _TAYLOR_DEGREE, phi, g0, g1)
+    kn.compiled_zoh(A.shape[1])(A, B, h_late, frac * dt, 0, 8, _TAYLOR_DEGREE, phi, g0, g1)
     np.testing.assert_array_equal(steps, ref.delay_steps)
     for got, want in ((phi, np.moveaxis(ref.phi, 0, 2)), (g0, ref.gamma0.T), (g1, ref.gamma1.T)):
         scale = max(1.0, float(np.max(np.abs(want))))

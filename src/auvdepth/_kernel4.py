@@ -73,11 +73,50 @@ from ._simd import (
     vneg,
     vnlt,
     vsel,
+    vsplat,
     vstore,
     vsub,
 )
 
 assert BLOCK % W == 0
+
+
+def _plant_state(S: Any, o: int) -> tuple[Any, ...]:  # pragma: no cover - numba
+    """Lanes o .. o + W - 1 of a block: phi (16 vecs, row-major), gamma0, gamma1 (4 each),
+    x (4), y and the mask of live lanes."""
+    B = BLOCK
+    return (
+        vload(S, (_PH + 0) * B + o),
+        vload(S, (_PH + 1) * B + o),
+        vload(S, (_PH + 2) * B + o),
+        vload(S, (_PH + 3) * B + o),
+        vload(S, (_PH + 4) * B + o),
+        vload(S, (_PH + 5) * B + o),
+        vload(S, (_PH + 6) * B + o),
+        vload(S, (_PH + 7) * B + o),
+        vload(S, (_PH + 8) * B + o),
+        vload(S, (_PH + 9) * B + o),
+        vload(S, (_PH + 10) * B + o),
+        vload(S, (_PH + 11) * B + o),
+        vload(S, (_PH + 12) * B + o),
+        vload(S, (_PH + 13) * B + o),
+        vload(S, (_PH + 14) * B + o),
+        vload(S, (_PH + 15) * B + o),
+        vload(S, (_G0 + 0) * B + o),
+        vload(S, (_G0 + 1) * B + o),
+        vload(S, (_G0 + 2) * B + o),
+        vload(S, (_G0 + 3) * B + o),
+        vload(S, (_G1 + 0) * B + o),
+        vload(S, (_G1 + 1) * B + o),
+        vload(S, (_G1 + 2) * B + o),
+        vload(S, (_G1 + 3) * B + o),
+        vload(S, (_X + 0) * B + o),
+        vload(S, (_X + 1) * B + o),
+        vload(S, (_X + 2) * B + o),
+        vload(S, (_X + 3) * B + o),
+        vload(S, _YV * B + o),
+        vne(vload(S, _ALIVE * B + o), 0.0),
+    )
 
 
 def _make_group4(
@@ -147,36 +186,38 @@ def _make_group4(
         sband = cf[11]
         sat_thr = cf[12]
         # plant (reloaded when lanes diverge: _stop_diverged zeroes theirs)
-        p00 = vload(S, (_PH + 0) * B + o)
-        p01 = vload(S, (_PH + 1) * B + o)
-        p02 = vload(S, (_PH + 2) * B + o)
-        p03 = vload(S, (_PH + 3) * B + o)
-        p10 = vload(S, (_PH + 4) * B + o)
-        p11 = vload(S, (_PH + 5) * B + o)
-        p12 = vload(S, (_PH + 6) * B + o)
-        p13 = vload(S, (_PH + 7) * B + o)
-        p20 = vload(S, (_PH + 8) * B + o)
-        p21 = vload(S, (_PH + 9) * B + o)
-        p22 = vload(S, (_PH + 10) * B + o)
-        p23 = vload(S, (_PH + 11) * B + o)
-        p30 = vload(S, (_PH + 12) * B + o)
-        p31 = vload(S, (_PH + 13) * B + o)
-        p32 = vload(S, (_PH + 14) * B + o)
-        p33 = vload(S, (_PH + 15) * B + o)
-        g00 = vload(S, (_G0 + 0) * B + o)
-        g01 = vload(S, (_G0 + 1) * B + o)
-        g02 = vload(S, (_G0 + 2) * B + o)
-        g03 = vload(S, (_G0 + 3) * B + o)
-        g10 = vload(S, (_G1 + 0) * B + o)
-        g11 = vload(S, (_G1 + 1) * B + o)
-        g12 = vload(S, (_G1 + 2) * B + o)
-        g13 = vload(S, (_G1 + 3) * B + o)
-        x0 = vload(S, (_X + 0) * B + o)
-        x1 = vload(S, (_X + 1) * B + o)
-        x2 = vload(S, (_X + 2) * B + o)
-        x3 = vload(S, (_X + 3) * B + o)
-        y = vload(S, _YV * B + o)
-        alive = vne(vload(S, _ALIVE * B + o), 0.0)
+        (
+            p00,
+            p01,
+            p02,
+            p03,
+            p10,
+            p11,
+            p12,
+            p13,
+            p20,
+            p21,
+            p22,
+            p23,
+            p30,
+            p31,
+            p32,
+            p33,
+            g00,
+            g01,
+            g02,
+            g03,
+            g10,
+            g11,
+            g12,
+            g13,
+            x0,
+            x1,
+            x2,
+            x3,
+            y,
+            alive,
+        ) = _plant_state(S, o)
         ndz = vne(vload(S, _NDZ * B + o), 0.0)
         # controller and actuator
         der = vload(S, _DER * B + o)
@@ -208,9 +249,9 @@ def _make_group4(
         vstore(S, _AEP * B + o, vabs(em))
         vstore(S, _SEP * B + o, vmul(em, em))
         slot = 0
+        kf = vsplat(0.0)  # k in every lane (exact: k < 2^53)
         for k in range(K):
             rr = raw[k]
-            kf = float(k)
             if k == k0:
                 vstore(S, _YV * B + o, y)
                 _start_progress(S, final, sband, o, o + W)
@@ -225,7 +266,7 @@ def _make_group4(
                 lout = vload(S, _LOUT * B + o)
                 eslast = vload(S, _ESLAST * B + o)
                 esafter = vload(S, _ESAFTER * B + o)
-                prev_out = veq(lout, kf - 1.0)
+                prev_out = veq(lout, vsub(kf, 1.0))
             if has_kept:
                 vstore(S, _YV * B + o, y)
                 _record_kept(S, _YV, kept, keep_rows, depth_keep, k, o, o + W)
@@ -268,7 +309,7 @@ def _make_group4(
             esp = esv
             esv = es
             emax = vsel(vgt(es, emax), es, emax)
-            crossed = many(vge(es, thn))
+            crossed = vge(es, thn)
             outside = mor(vgt(es, eh), vlt(es, el))
             # es of the sample after the last one outside: the latest es whose sample
             # follows one outside
@@ -276,6 +317,7 @@ def _make_group4(
             prev_out = outside
             eslast = vsel(outside, es, eslast)
             lout = vsel(outside, kf, lout)
+            kf = vadd(kf, 1.0)
             # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1} (zero before t_0:
             # the ring's slots not yet written)
             if plain:
@@ -314,58 +356,60 @@ def _make_group4(
                 y = v2
             else:
                 y = v3
-            if crossed:  # rare: a lane first reached 10 % or 90 %
-                vstore(S, _ESV * B + o, esv)
-                vstore(S, _ESP * B + o, esp)
-                tprev = (k - 1) * dt
-                h = k * dt - tprev if k > 0 else 0.0
-                _record_crossings(S, tprev, h, o, o + W)
-                th10 = vload(S, _TH10 * B + o)
-                th90 = vload(S, _TH90 * B + o)
-                thn = vsel(vlt(th90, th10), th90, th10)
             if has_kept:
                 vstore(S, _AP * B + o, a)
                 _record_kept(S, _AP, kept, keep_rows, stern_keep, k, o, o + W)
-            if k == K - 1:
-                break
-            if many(vnlt(nr, bound2)):  # rare: lanes left the divergence bound
-                vstore(S, (_X + 0) * B + o, x0)
-                vstore(S, (_X + 1) * B + o, x1)
-                vstore(S, (_X + 2) * B + o, x2)
-                vstore(S, (_X + 3) * B + o, x3)
-                vstore(S, _YV * B + o, y)
-                vstore(S, _NRM * B + o, nr)
-                _stop_diverged(S, bound2, (k + 1) * dt, o, o + W)
-                p00 = vload(S, (_PH + 0) * B + o)
-                p01 = vload(S, (_PH + 1) * B + o)
-                p02 = vload(S, (_PH + 2) * B + o)
-                p03 = vload(S, (_PH + 3) * B + o)
-                p10 = vload(S, (_PH + 4) * B + o)
-                p11 = vload(S, (_PH + 5) * B + o)
-                p12 = vload(S, (_PH + 6) * B + o)
-                p13 = vload(S, (_PH + 7) * B + o)
-                p20 = vload(S, (_PH + 8) * B + o)
-                p21 = vload(S, (_PH + 9) * B + o)
-                p22 = vload(S, (_PH + 10) * B + o)
-                p23 = vload(S, (_PH + 11) * B + o)
-                p30 = vload(S, (_PH + 12) * B + o)
-                p31 = vload(S, (_PH + 13) * B + o)
-                p32 = vload(S, (_PH + 14) * B + o)
-                p33 = vload(S, (_PH + 15) * B + o)
-                g00 = vload(S, (_G0 + 0) * B + o)
-                g01 = vload(S, (_G0 + 1) * B + o)
-                g02 = vload(S, (_G0 + 2) * B + o)
-                g03 = vload(S, (_G0 + 3) * B + o)
-                g10 = vload(S, (_G1 + 0) * B + o)
-                g11 = vload(S, (_G1 + 1) * B + o)
-                g12 = vload(S, (_G1 + 2) * B + o)
-                g13 = vload(S, (_G1 + 3) * B + o)
-                x0 = vload(S, (_X + 0) * B + o)
-                x1 = vload(S, (_X + 1) * B + o)
-                x2 = vload(S, (_X + 2) * B + o)
-                x3 = vload(S, (_X + 3) * B + o)
-                y = vload(S, _YV * B + o)
-                alive = vne(vload(S, _ALIVE * B + o), 0.0)
+            bad = vnlt(nr, bound2)
+            if many(mor(crossed, bad)):  # rare (one test for both events)
+                if many(crossed):  # a lane first reached 10 % or 90 %
+                    vstore(S, _ESV * B + o, esv)
+                    vstore(S, _ESP * B + o, esp)
+                    tprev = (k - 1) * dt
+                    h = k * dt - tprev if k > 0 else 0.0
+                    _record_crossings(S, tprev, h, o, o + W)
+                    th10 = vload(S, _TH10 * B + o)
+                    th90 = vload(S, _TH90 * B + o)
+                    thn = vsel(vlt(th90, th10), th90, th10)
+                if k < K - 1 and many(bad):  # lanes left the divergence bound
+                    vstore(S, (_X + 0) * B + o, x0)
+                    vstore(S, (_X + 1) * B + o, x1)
+                    vstore(S, (_X + 2) * B + o, x2)
+                    vstore(S, (_X + 3) * B + o, x3)
+                    vstore(S, _YV * B + o, y)
+                    vstore(S, _NRM * B + o, nr)
+                    _stop_diverged(S, bound2, (k + 1) * dt, o, o + W)
+                    (
+                        p00,
+                        p01,
+                        p02,
+                        p03,
+                        p10,
+                        p11,
+                        p12,
+                        p13,
+                        p20,
+                        p21,
+                        p22,
+                        p23,
+                        p30,
+                        p31,
+                        p32,
+                        p33,
+                        g00,
+                        g01,
+                        g02,
+                        g03,
+                        g10,
+                        g11,
+                        g12,
+                        g13,
+                        x0,
+                        x1,
+                        x2,
+                        x3,
+                        y,
+                        alive,
+                    ) = _plant_state(S, o)
         # what _finish_block reads (the rest is in S already)
         vstore(S, _AP * B + o, ap)
         vstore(S, _EV * B + o, em)  # the last sample's error
@@ -459,11 +503,15 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool]) -> Any:
                 )
             _finish_block(S, metrics, b0, m, K, k0, dt, cf[11], ci[4] != 0, cf[12])
         for k in range(K):  # the envelope of the lanes run here
-            for i in range(W):
-                mn = env_lo[k * W + i]
-                mx = env_hi[k * W + i]
-                env_min[k] = mn if mn < env_min[k] else env_min[k]
-                env_max[k] = mx if mx > env_max[k] else env_max[k]
+            mn = env_min[k]
+            mx = env_max[k]
+            for i in range(W):  # (no NaN in env_lo, env_hi)
+                lo = env_lo[k * W + i]
+                hi = env_hi[k * W + i]
+                mn = lo if lo < mn else mn
+                mx = hi if hi > mx else mx
+            env_min[k] = mn
+            env_max[k] = mx
 
     return kernel4
 

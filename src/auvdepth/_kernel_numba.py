@@ -277,6 +277,11 @@ def _bind_helpers() -> None:
         "_inside_band",
     ):
         _rebind(name, _jit(numba)(PYTHON_FUNCTIONS.get(name, getattr(_kernel_block, name))))
+    from . import _kernel4
+
+    _rebind(
+        "_plant_state", _jit(numba)(PYTHON_FUNCTIONS.get("_plant_state", _kernel4._plant_state))
+    )
 
 
 def _jit(numba: Any) -> Any:
@@ -319,20 +324,27 @@ def compiled_kernel(
     return kernel
 
 
-_ZOH: Any = None
+_ZOH: dict[int, Any] = {}
 
 
-def compiled_zoh() -> Any:
-    """:func:`auvdepth._kernel_zoh.zoh_lanes`, compiled (or loaded from numba's cache) on
-    first use."""
-    global _ZOH
+def compiled_zoh(n: int) -> Any:
+    """The exact ZOH of :mod:`auvdepth._kernel_zoh` for plants of ``n`` states (call
+    signature of ``_make_zoh_lanes``), compiled (or loaded from numba's cache) on first use
+    for each ``n``."""
     with _LOCK:
-        if _ZOH is None:
+        zoh = _ZOH.get(n)
+        if zoh is None:
             import numba
 
             from . import _kernel_zoh
 
             _bind_helpers()
-            _rebind("_expm_aug", _jit(numba)(_kernel_zoh._expm_aug))
-            _ZOH = _jit(numba)(_kernel_zoh.zoh_lanes)
-    return _ZOH
+            jit = numba.njit(
+                nogil=True, cache=_CACHE, error_model="numpy", boundscheck=False, inline="always"
+            )
+            _rebind("_expm_aug", jit(PYTHON_FUNCTIONS.get("_expm_aug", _kernel_zoh._expm_aug)))
+            _rebind("zoh_lanes", jit(PYTHON_FUNCTIONS.get("zoh_lanes", _kernel_zoh.zoh_lanes)))
+            _kernel_zoh._EXPM = _jit(numba)(_kernel_zoh._make_expm_aug(n))
+            zoh = _jit(numba)(_kernel_zoh._make_zoh_lanes(n))
+            _ZOH[n] = zoh
+    return zoh

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 from llvmlite import ir
 from numba import types
 from numba.core import cgutils
@@ -87,13 +88,29 @@ def _as_vec(context: Any, builder: Any, t: Any, v: Any) -> Any:
 
 
 def _lane_pointer(context: Any, builder: Any, arrty: Any, arr: Any, idx: Any) -> Any:
+    """Pointer to ``arr[idx : idx + W]``; with numba's bounds checking on
+    (``NUMBA_BOUNDSCHECK=1``) an IndexError unless 0 <= idx and idx + W <= arr.size."""
     ary = context.make_array(arrty)(context, builder, arr)
+    config: Any = numba.config
+    if config.BOUNDSCHECK:
+        i64 = ir.IntType(64)
+        start = builder.sext(idx, i64) if idx.type.width < 64 else idx
+        end = builder.add(start, ir.Constant(i64, W))
+        bad = builder.or_(
+            builder.icmp_signed("<", start, ir.Constant(i64, 0)),
+            builder.icmp_signed(">", end, ary.nitems),
+        )
+        with cgutils.if_unlikely(builder, bad):
+            context.call_conv.return_user_exc(
+                builder, IndexError, (f"SIMD access of {W} lanes out of bounds",)
+            )
     return builder.bitcast(builder.gep(ary.data, [idx]), _VEC.as_pointer())
 
 
 @intrinsic
 def vload(typingctx: Any, arr: Any, idx: Any) -> Any:
-    """``arr[idx : idx + W]`` (a C-contiguous float64 array; no bounds check)."""
+    """``arr[idx : idx + W]`` (a C-contiguous float64 array; bounds checked only under
+    ``NUMBA_BOUNDSCHECK=1``)."""
     if not (_is_float_array(arr) and isinstance(idx, types.Integer)):
         return None
 
@@ -105,7 +122,7 @@ def vload(typingctx: Any, arr: Any, idx: Any) -> Any:
 
 @intrinsic
 def vstore(typingctx: Any, arr: Any, idx: Any, v: Any) -> Any:
-    """``arr[idx : idx + W] = v`` (no bounds check)."""
+    """``arr[idx : idx + W] = v`` (bounds checked only under ``NUMBA_BOUNDSCHECK=1``)."""
     if not (_is_float_array(arr) and isinstance(idx, types.Integer) and isinstance(v, VecType)):
         return None
 
@@ -274,8 +291,8 @@ def many(typingctx: Any, a: Any) -> Any:
 @intrinsic
 def envelope_update(typingctx: Any, lo: Any, hi: Any, idx: Any, v: Any, m: Any) -> Any:
     """Lane-wise ``lo[idx : idx + W] = v if v < lo[...] else lo[...]`` and the same for
-    ``hi`` with ``>``, in the lanes of mask ``m`` (float64 arrays; no bounds check; a NaN
-    lane changes nothing). The kernel keeps W running extremes per sample and reduces
+    ``hi`` with ``>``, in the lanes of mask ``m`` (float64 arrays; a NaN lane changes
+    nothing; bounds as :func:`vload`). The kernel keeps W running extremes per sample and reduces
     them once at its end, instead of a horizontal reduction per sample."""
     if not (
         _is_float_array(lo)

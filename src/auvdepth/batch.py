@@ -569,7 +569,7 @@ def _run_numba(
     kernel = _kernel_numba.compiled_kernel(
         (*args, 0, N, metrics, depth, stern, env_min, env_max), plain, limited, tracked
     )
-    discretize = _kernel_numba.compiled_zoh()
+    discretize = _kernel_numba.compiled_zoh(args[0].shape[0])
     phi, g0, g1 = args[:3]
     if parts == 1:
         discretize(*zoh, 0, N, _TAYLOR_DEGREE, phi, g0, g1)
