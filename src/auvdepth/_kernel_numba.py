@@ -270,13 +270,20 @@ def _bind_helpers() -> None:
         "_finish_block",
         "_start_progress",
         "_record_crossings",
-        "_record_kept",
         "_stop_diverged",
         "first_reaching",
         "band_edges",
         "_inside_band",
     ):
         _rebind(name, _jit(numba)(PYTHON_FUNCTIONS.get(name, getattr(_kernel_block, name))))
+    # inlined (numba IR): a call from the SIMD loop would spill every vector register
+    # (all are caller-saved) at each sample of a group with kept lanes
+    inline: Any = numba.njit(
+        nogil=True, cache=_CACHE, error_model="numpy", boundscheck=False, inline="always"
+    )
+    _rebind(
+        "_record_kept", inline(PYTHON_FUNCTIONS.get("_record_kept", _kernel_block._record_kept))
+    )
     from . import _kernel4
 
     _rebind(
