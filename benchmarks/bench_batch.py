@@ -12,11 +12,14 @@ dt = 0.01 s (6001 samples). Everything is measured in this process, in this run:
   discrete state space [x; z_{k-1}]. Its depth equals the batch's to rounding (printed).
   By default M = 50 variants are timed and the time is extrapolated linearly to 1000
   (the loop is per variant, so it scales linearly); ``--baseline-variants 1000`` times all.
-* batch: :func:`auvdepth.batch.simulate_batch` (discretisation and streaming metrics
-  included), best of 3, each available kernel.
+* batch: :func:`auvdepth.batch.simulate_batch` (exact ZOH of every variant, the loop,
+  streaming metrics and envelope included), each available kernel; the numba kernel at
+  1 thread and at all CPUs, best of ``--rounds`` rounds interleaved with the peak-rate
+  product.
 * flop-count lower bound: arithmetic per variant and sample of the matrix-vector update
-  and the controller, divided by the peak float64 rate of this machine measured with a
-  large matrix product (numpy/BLAS, all cores).
+  and the controller (and, printed beside it, with the metrics the batch computes),
+  divided by the peak float64 rate of this machine measured with a large matrix product
+  (numpy/BLAS, all cores; with threadpoolctl also one core, for the 1-thread kernel).
 * throughput at N = 10^4 and 10^5 (saturation on, as in a robustness study).
 * ``--million``: a 10^6-variant robustness study in a subprocess, its wall time and peak
   RSS (resource.getrusage of the child).
@@ -57,13 +60,14 @@ STEPS = round(T_END / DT) + 1
 # controller: e = r - y (1), D = alpha D + g (s - s_prev) (4), u = kp e + I + D (3),
 # clip to the reachable set (2 add, 4 compare), lag a = a' + beta (w - a') (3) = 17.
 FLOPS_PER_VARIANT_STEP = 36 + 17
-# All arithmetic the batch does per variant and sample besides (the issue asks for the
-# metrics inside the batch), as the compiled kernel computes them: divergence check
-# |x|^2 < bound (4 mul, 3 add, 1 compare) 8; IAE (error, abs, add) 3; ISE (multiply-add)
-# 2; peak stern-plane angle (abs, max) 2; time at the limit (compare, add) 2; progress
-# towards the final command (multiply-add, max, two threshold compares) 5; settling band
-# (3 compares) 3; envelope (min, max) 2 = 27.
-FLOPS_PER_VARIANT_STEP_WITH_METRICS = FLOPS_PER_VARIANT_STEP + 27
+# The floating-point operations the batch needs per variant and sample besides (the issue
+# asks for the metrics inside the batch), counted as the compiled kernel does them at
+# the least: divergence check |x|^2 < bound (4 mul, 3 add, 1 compare) 8; IAE (abs, add;
+# the error is the controller's without a pre-filter) 2; ISE (multiply-add) 2; peak
+# stern-plane angle (abs, max) 2; time at the limit (compare, add) 2; progress towards
+# the final command (multiply-add, max, one compare with the next 10 %/90 % threshold) 4;
+# settling band (2 compares) 2; envelope (min, max) 2 = 24.
+FLOPS_PER_VARIANT_STEP_WITH_METRICS = FLOPS_PER_VARIANT_STEP + 24
 
 
 def variants(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

@@ -7,14 +7,14 @@ integral, propagate), and reduce each loop's record to its step metrics on the f
 
 * ``numpy``: the time loop in Python, each statement a vector operation over the batch.
 * ``numba`` (:mod:`auvdepth._kernel_numba`): compiled (``nogil``, no fast-math); the
-  variants are processed in blocks of ``BLOCK`` lanes held in L1 cache, all samples of
-  one block before the next, and the lanes of a block are the inner (vectorised) loop.
-  4-state plants take one fused pass over the lanes per sample, with fused
-  multiply-adds where the CPU has them (so they agree with the numpy kernel to
-  rounding, not bit for bit); each lane's arithmetic is fixed, so its result does not
-  depend on the rest of the batch, the blocks or the threads. Used only when numba is
-  installed; numba caches the compiled code on disk (set ``AUVDEPTH_NUMBA_CACHE=0`` to
-  disable).
+  variants are processed in blocks of ``BLOCK`` lanes held in L1 cache. 4-state plants
+  run in groups of 8 lanes, each group through all samples with its state in SIMD
+  registers (:mod:`auvdepth._kernel4`), with fused multiply-adds where the CPU has them
+  (so they agree with the numpy kernel to rounding, not bit for bit); other plants run
+  all samples of a block with the block's lanes as the inner (vectorised) loop. Each
+  lane's arithmetic is fixed, so its result does not depend on the rest of the batch,
+  the blocks or the threads. Used only when numba is installed; numba caches the
+  compiled code on disk (set ``AUVDEPTH_NUMBA_CACHE=0`` to disable).
 
 This module holds the shared layout constants and the numpy kernel.
 
