@@ -94,6 +94,36 @@ def test_compiled_zoh_equals_the_batched_numpy_one(delay, dt):
 
 
 @needs_numba
+@pytest.mark.parametrize("n", [1, 2, 4])
+def test_compiled_zoh_of_any_state_size_is_per_plant_whatever_its_simd_group(n):
+    # 11 plants: a full group of 8 and a partial one; scales 0.05 .. 40 give each plant its
+    # own number of squarings inside a group
+    rng = np.random.default_rng(n)
+    N = 11
+    A = rng.standard_normal((N, n, n)) * np.geomspace(0.05, 40.0, N)[:, None, None]
+    B = rng.standard_normal((N, n))
+    delay = rng.choice([0.0, 0.013, 0.031], N)
+    dt = 0.02
+    ref = discretize_batch(A, B, dt, delay)
+    _, frac, h_late = _split_delays(N, delay, dt)
+    zoh = kn.compiled_zoh(n)
+
+    def run(lo, hi):
+        out = np.full((n, n, N), np.nan), np.full((n, N), np.nan), np.full((n, N), np.nan)
+        zoh(A, B, h_late, frac * dt, lo, hi, _TAYLOR_DEGREE, *out)
+        return out
+
+    together = run(0, N)
+    want_all = (np.moveaxis(ref.phi, 0, 2), ref.gamma0.T, ref.gamma1.T)
+    for got, want in zip(together, want_all, strict=True):
+        scale = max(1.0, float(np.max(np.abs(want))))
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * scale)
+    for i in (0, 5, 9):  # alone (another group, other neighbours): the same bits
+        for got, alone in zip(together, run(i, i + 1), strict=True):
+            np.testing.assert_array_equal(got[..., i], alone[..., i])
+
+
+@needs_numba
 def test_a_lane_gets_the_same_bits_from_every_variant_of_the_4_state_pass():
     # lanes 0..9 alone take the plain pass (no delay, gamma1 = 0); with a delayed lane in
     # the batch the general one (delay ring, per-lane held inputs); with a rate limit
