@@ -254,12 +254,13 @@ import sys
 sys.path.insert(0, {tests!r})
 import numpy as np
 from auvdepth.batch import PlantBatch, simulate_batch
+from auvdepth.ipdt import IPDTModel
 from test_batch import PID, vehicles
 p = PlantBatch.from_plants(vehicles(20, spread=0.3, seed=5))
 d = PlantBatch(p.A, p.B, np.full(20, 0.234), p.output_index)
-kw = dict(t_end=5.0, dt=0.01, keep=[0, 19])
-got = []
-for batch in {order}:  # (each batch takes its own kernel variant)
+i = [IPDTModel(1.47, 0.5), IPDTModel(0.8, 0.33)] * 5
+kw = dict(t_end=5.0, dt=0.01, keep=[0, 9])
+for batch in {order}:  # p, d: two variants of the 4-state kernel; i: 1-state ZOH, kernel
     res = simulate_batch(batch, PID, backend="numba", **kw)
     ref = simulate_batch(batch, PID, backend="numpy", **kw)
     np.testing.assert_allclose(res.depth, ref.depth, rtol=0, atol=1e-12)
@@ -269,18 +270,55 @@ print("ok")
 
 
 @needs_numba
-def test_each_kernel_variant_has_its_own_entry_in_numbas_cache(tmp_path):
-    # numba keys a cached closure on its variables only, not on the globals it calls:
-    # a kernel that did not read its variant loaded another variant's code from the cache
+def test_cached_kernel_variants_compiled_in_different_processes_stay_apart(tmp_path):
+    # numba keys a cached closure on its variables only, not on the globals it calls (a
+    # kernel that did not read its variant loaded another variant's code), and names its
+    # symbol after the closure's name and a per-process counter: variants compiled and
+    # cached in separate processes, then loaded together, must each run their own code
     env = os.environ | {"AUVDEPTH_NUMBA_CACHE": "1", "NUMBA_CACHE_DIR": str(tmp_path)}
-    for order in ("(p, d)", "(d, p)"):  # compiled and cached, then loaded from the cache
+    for order in ("(p,)", "(d,)", "(i,)", "(p, d, i)", "(i, d, p)"):
         code = _CACHED_RUN.format(tests=os.path.dirname(__file__), order=order)
         run = subprocess.run(
             [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600
         )
-        assert run.returncode == 0, run.stderr[-3000:]
+        assert run.returncode == 0, (order, run.stderr[-3000:])
         assert run.stdout.strip() == "ok"
     assert list(tmp_path.rglob("*kernel4*.nbc"))  # the cache was used
+
+
+_ZOH_ORDER_RUN = """
+import numpy as np
+from auvdepth import _kernel_numba as kn
+from auvdepth.batch_discretize import _TAYLOR_DEGREE, discretize_batch
+rng = np.random.default_rng(3)
+for n, readonly in ((1, False), (4, False), (1, True), (4, True)):
+    N = 9
+    A = rng.standard_normal((N, n, n))
+    B = rng.standard_normal((N, n))
+    A.setflags(write=not readonly)  # (PlantBatch's arrays are read-only)
+    out = np.empty((n, n, N)), np.empty((n, N)), np.empty((n, N))
+    kn.compiled_zoh(n)(A, B, np.full(N, 0.1), np.zeros(N), 0, N, _TAYLOR_DEGREE, *out)
+    want = np.moveaxis(discretize_batch(A, B, 0.1).phi, 0, 2)
+    np.testing.assert_allclose(out[0], want, rtol=0, atol=1e-13)
+print("ok")
+"""
+
+
+@needs_numba
+def test_compiled_zoh_of_each_state_size_keeps_its_code_for_new_argument_types():
+    # the ZOH of n states calls the exponential bound for n while it compiles: compiling
+    # it again later (read-only input arrays) once bound the 4-state one to the 1-state
+    # ZOH, which then wrote out of bounds; now each is compiled once, for one signature
+    env = os.environ | {"AUVDEPTH_NUMBA_CACHE": "0"}
+    run = subprocess.run(
+        [sys.executable, "-c", _ZOH_ORDER_RUN],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert run.stdout.strip() == "ok"
 
 
 def test_a_changed_kernel_source_clears_only_the_kernels_cache_entries(tmp_path):

@@ -75,6 +75,7 @@ from ._simd import (
     vsel,
     vsplat,
     vstore,
+    vstore_where,
     vsub,
 )
 
@@ -240,11 +241,9 @@ def _make_group4(
         el = vload(S, _EL * B + o)
         eh = vload(S, _EH * B + o)
         emax = vload(S, _EMAX * B + o)
-        lout = vload(S, _LOUT * B + o)
-        eslast = vload(S, _ESLAST * B + o)
-        esafter = vload(S, _ESAFTER * B + o)
         esv = vload(S, _ESV * B + o)
-        prev_out = veq(lout, -1.0)  # whether the previous sample was outside the band
+        # rows _LOUT, _ESLAST, _ESAFTER are updated in S by masked stores (no registers)
+        prev_out = veq(vload(S, _LOUT * B + o), -1.0)  # the previous sample was outside
         # the trapezoids' first end (see _finish_block)
         vstore(S, _AEP * B + o, vabs(em))
         vstore(S, _SEP * B + o, vmul(em, em))
@@ -263,10 +262,7 @@ def _make_group4(
                 el = vload(S, _EL * B + o)
                 eh = vload(S, _EH * B + o)
                 emax = vload(S, _EMAX * B + o)
-                lout = vload(S, _LOUT * B + o)
-                eslast = vload(S, _ESLAST * B + o)
-                esafter = vload(S, _ESAFTER * B + o)
-                prev_out = veq(lout, vsub(kf, 1.0))
+                prev_out = veq(vload(S, _LOUT * B + o), vsub(kf, 1.0))
             if has_kept:
                 vstore(S, _YV * B + o, y)
                 _record_kept(S, _YV, kept, keep_rows, depth_keep, k, o, o + W)
@@ -313,10 +309,10 @@ def _make_group4(
             outside = mor(vgt(es, eh), vlt(es, el))
             # es of the sample after the last one outside: the latest es whose sample
             # follows one outside
-            esafter = vsel(prev_out, es, esafter)
+            vstore_where(S, _ESAFTER * B + o, es, prev_out)
             prev_out = outside
-            eslast = vsel(outside, es, eslast)
-            lout = vsel(outside, kf, lout)
+            vstore_where(S, _ESLAST * B + o, es, outside)
+            vstore_where(S, _LOUT * B + o, kf, outside)
             kf = vadd(kf, 1.0)
             # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1} (zero before t_0:
             # the ring's slots not yet written)
@@ -418,9 +414,6 @@ def _make_group4(
         vstore(S, _PEAK * B + o, peak)
         vstore(S, _SATT * B + o, satt)
         vstore(S, _EMAX * B + o, emax)
-        vstore(S, _LOUT * B + o, lout)
-        vstore(S, _ESLAST * B + o, eslast)
-        vstore(S, _ESAFTER * B + o, esafter)
 
     return group4
 

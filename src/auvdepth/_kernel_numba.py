@@ -291,6 +291,19 @@ def _bind_helpers() -> None:
     )
 
 
+def _named(fn: Any, tag: str) -> Any:
+    """``fn`` (a closure of a ``_make_*`` factory) renamed ``<name>_<tag>``.
+
+    numba names a compiled function's symbol and its cache index file after the qualified
+    name: with the variant in the name, the variants of a factory never share a symbol
+    name (numba adds only a per-process counter, so closures compiled in different
+    processes could) and each has its own index file.
+    """
+    fn.__name__ = f"{fn.__name__}_{tag}"
+    fn.__qualname__ = f"{fn.__qualname__}_{tag}"
+    return fn
+
+
 def _jit(numba: Any) -> Any:
     return numba.njit(
         nogil=True, cache=_CACHE, error_model="numpy", boundscheck=False, fastmath=False
@@ -313,7 +326,10 @@ def compiled_kernel(
     n = args[0].shape[0]
     ci = args[7]
     variant = (plain, limited, int(ci[2]), bool(ci[1] != 0), int(ci[0]), tracked)
-    key: Any = variant if n == 4 else "any"
+    signature = tuple(numba.typeof(a) for a in args)
+    # one dispatcher per variant and argument types: a dispatcher compiling for new types
+    # later would call whatever _GROUP4 is bound then
+    key: Any = (variant, signature) if n == 4 else "any"
     with _LOCK:
         _bind_helpers()
         kernel = _KERNELS.get(key)
@@ -322,11 +338,13 @@ def compiled_kernel(
                 if n == 4:
                     from . import _kernel4
 
-                    _kernel4._GROUP4 = _jit(numba)(_kernel4._make_group4(*variant))
-                    kernel = _jit(numba)(_kernel4._make_kernel4(variant))
+                    tag = "_".join(str(int(v)) for v in variant)
+                    group = _named(_kernel4._make_group4(*variant), tag)
+                    _kernel4._GROUP4 = _jit(numba)(group)
+                    kernel = _jit(numba)(_named(_kernel4._make_kernel4(variant), tag))
                 else:
                     kernel = _jit(numba)(_kernel_general._numba_block_kernel)
-                kernel.compile(tuple(numba.typeof(a) for a in args))
+                kernel.compile(signature)
             _KERNELS[key] = kernel
     return kernel
 
@@ -336,22 +354,37 @@ _ZOH: dict[int, Any] = {}
 
 def compiled_zoh(n: int) -> Any:
     """The exact ZOH of :mod:`auvdepth._kernel_zoh` for plants of ``n`` states (call
-    signature of ``_make_zoh_lanes``), compiled (or loaded from numba's cache) on first use
-    for each ``n``."""
+    signature of ``_make_zoh_lanes``: C-contiguous float64 arrays, int64 lo, hi, taylor),
+    compiled (or loaded from numba's cache) on first use for each ``n``, for that
+    signature only: a later compile would take whatever ``_EXPM`` is bound then."""
     with _LOCK:
         zoh = _ZOH.get(n)
         if zoh is None:
             import numba
+            from numba import types
 
             from . import _kernel_zoh
 
             _bind_helpers()
-            jit = numba.njit(
-                nogil=True, cache=_CACHE, error_model="numpy", boundscheck=False, inline="always"
-            )
-            _rebind("_expm_aug", jit(PYTHON_FUNCTIONS.get("_expm_aug", _kernel_zoh._expm_aug)))
-            _rebind("zoh_lanes", jit(PYTHON_FUNCTIONS.get("zoh_lanes", _kernel_zoh.zoh_lanes)))
-            _kernel_zoh._EXPM = _jit(numba)(_kernel_zoh._make_expm_aug(n))
-            zoh = _jit(numba)(_kernel_zoh._make_zoh_lanes(n))
+            if "zoh_lanes" not in PYTHON_FUNCTIONS:  # generic parts, inlined: bound once
+                jit = numba.njit(
+                    nogil=True,
+                    cache=_CACHE,
+                    error_model="numpy",
+                    boundscheck=False,
+                    inline="always",
+                )
+                _rebind("_expm_aug", jit(_kernel_zoh._expm_aug))
+                _rebind("zoh_lanes", jit(_kernel_zoh.zoh_lanes))
+            _kernel_zoh._EXPM = _jit(numba)(_named(_kernel_zoh._make_expm_aug(n), str(n)))
+            zoh = _jit(numba)(_named(_kernel_zoh._make_zoh_lanes(n), str(n)))
+
+            def arr(ndim: int, readonly: bool = False) -> Any:
+                return types.Array(types.float64, ndim, "C", readonly=readonly)
+
+            i8 = types.int64  # inputs read-only (writable ones convert), outputs writable
+            inputs = (arr(3, True), arr(2, True), arr(1, True), arr(1, True), i8, i8, i8)
+            zoh.compile((*inputs, arr(3), arr(2), arr(2)))
+            zoh.disable_compile()
             _ZOH[n] = zoh
     return zoh

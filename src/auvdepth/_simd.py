@@ -146,6 +146,31 @@ def vsplat(typingctx: Any, x: Any) -> Any:
     return vec(x), codegen
 
 
+@intrinsic
+def vstore_where(typingctx: Any, arr: Any, idx: Any, v: Any, m: Any) -> Any:
+    """``arr[idx + i] = v[i]`` for the lanes i of mask ``m``, the others left as they are
+    (a masked store, ``llvm.masked.store``: no register holds the row; bounds as
+    :func:`vload`)."""
+    if not (
+        _is_float_array(arr)
+        and isinstance(idx, types.Integer)
+        and isinstance(v, VecType)
+        and isinstance(m, MaskType)
+    ):
+        return None
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        ptr = _lane_pointer(context, builder, sig.args[0], args[0], args[1])
+        opaque = str(ptr.type) == "ptr"  # (the intrinsic's name has the pointer type)
+        name = f"llvm.masked.store.v{W}f64.p0" + ("" if opaque else f"v{W}f64")
+        fnty = ir.FunctionType(ir.VoidType(), [_VEC, ptr.type, _I32, _MASK])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, name)
+        builder.call(fn, [args[2], ptr, ir.Constant(_I32, 8), args[3]])
+        return context.get_dummy_value()
+
+    return types.none(arr, idx, v, m), codegen
+
+
 def _binary(op: str) -> Any:
     def typer(typingctx: Any, a: Any, b: Any) -> Any:
         if not (_operand(a) and _operand(b)):
