@@ -120,6 +120,30 @@ def _plant_state(S: Any, o: int) -> tuple[Any, ...]:  # pragma: no cover - numba
     )
 
 
+def _next_threshold(S: Any, o: int) -> Any:  # pragma: no cover - numba
+    """min(TH10, TH90) of lanes o .. o + W - 1: the next progress threshold to cross
+    (TH10 <= TH90; a crossed one is retired to +inf)."""
+    B = BLOCK
+    th10 = vload(S, _TH10 * B + o)
+    th90 = vload(S, _TH90 * B + o)
+    return vsel(vlt(th90, th10), th90, th10)
+
+
+def _progress_state(S: Any, o: int) -> tuple[Any, ...]:  # pragma: no cover - numba
+    """sign(size), -y0 sign(size), the next threshold, the band's ends and the largest
+    progress so far of lanes o .. o + W - 1 (set by ``_new_block``, reset by
+    ``_start_progress``)."""
+    B = BLOCK
+    return (
+        vload(S, _SG * B + o),
+        vneg(vload(S, _Y0S * B + o)),
+        _next_threshold(S, o),
+        vload(S, _EL * B + o),
+        vload(S, _EH * B + o),
+        vload(S, _EMAX * B + o),
+    )
+
+
 def _make_group4(
     plain: bool, limited: bool, aw: int, on_error: bool, out: int, tracked: bool
 ) -> Any:
@@ -231,16 +255,8 @@ def _make_group4(
         peak = vload(S, _PEAK * B + o)
         satt = vload(S, _SATT * B + o)
         em = vsub(raw[0], y)
-        # progress (inert before the final command step: infinite thresholds); the
-        # next threshold to cross is min(TH10, TH90) (TH10 <= TH90, retired to +inf)
-        sg = vload(S, _SG * B + o)
-        ny0s = vneg(vload(S, _Y0S * B + o))
-        th10 = vload(S, _TH10 * B + o)
-        th90 = vload(S, _TH90 * B + o)
-        thn = vsel(vlt(th90, th10), th90, th10)
-        el = vload(S, _EL * B + o)
-        eh = vload(S, _EH * B + o)
-        emax = vload(S, _EMAX * B + o)
+        # progress (inert before the final command step: infinite thresholds)
+        sg, ny0s, thn, el, eh, emax = _progress_state(S, o)
         esv = vload(S, _ESV * B + o)
         # rows _LOUT, _ESLAST, _ESAFTER are updated in S by masked stores (no registers)
         prev_out = veq(vload(S, _LOUT * B + o), -1.0)  # the previous sample was outside
@@ -254,14 +270,7 @@ def _make_group4(
             if k == k0:
                 vstore(S, _YV * B + o, y)
                 _start_progress(S, final, sband, o, o + W)
-                sg = vload(S, _SG * B + o)
-                ny0s = vneg(vload(S, _Y0S * B + o))
-                th10 = vload(S, _TH10 * B + o)
-                th90 = vload(S, _TH90 * B + o)
-                thn = vsel(vlt(th90, th10), th90, th10)
-                el = vload(S, _EL * B + o)
-                eh = vload(S, _EH * B + o)
-                emax = vload(S, _EMAX * B + o)
+                sg, ny0s, thn, el, eh, emax = _progress_state(S, o)
                 prev_out = veq(vload(S, _LOUT * B + o), vsub(kf, 1.0))
             if has_kept:
                 vstore(S, _YV * B + o, y)
@@ -363,9 +372,7 @@ def _make_group4(
                     tprev = (k - 1) * dt
                     h = k * dt - tprev if k > 0 else 0.0
                     _record_crossings(S, tprev, h, o, o + W)
-                    th10 = vload(S, _TH10 * B + o)
-                    th90 = vload(S, _TH90 * B + o)
-                    thn = vsel(vlt(th90, th10), th90, th10)
+                    thn = _next_threshold(S, o)
                 if k < K - 1 and many(bad):  # lanes left the divergence bound
                     vstore(S, (_X + 0) * B + o, x0)
                     vstore(S, (_X + 1) * B + o, x1)

@@ -286,9 +286,8 @@ def _bind_helpers() -> None:
     )
     from . import _kernel4
 
-    _rebind(
-        "_plant_state", _jit(numba)(PYTHON_FUNCTIONS.get("_plant_state", _kernel4._plant_state))
-    )
+    for name in ("_plant_state", "_next_threshold", "_progress_state"):
+        _rebind(name, _jit(numba)(PYTHON_FUNCTIONS.get(name, getattr(_kernel4, name))))
 
 
 def _named(fn: Any, tag: str) -> Any:
