@@ -162,6 +162,29 @@ def test_a_lane_gets_the_same_bits_from_every_variant_of_the_4_state_pass():
 
 
 @needs_numba
+@pytest.mark.parametrize("out", [0, 1, 2])
+def test_the_4_state_kernel_measures_any_state(out):
+    # the vehicles with their states reordered so that depth is state `out`: the same
+    # loops, so the same results to rounding (the matrix-vector sums run in another order)
+    plants = PlantBatch.from_plants(vehicles(13, spread=0.3, seed=8))
+    order = [q for q in range(4) if q != 3]
+    order.insert(out, 3)  # new state i is old state order[i]
+    moved = PlantBatch(
+        np.ascontiguousarray(plants.A[:, order][:, :, order]),
+        np.ascontiguousarray(plants.B[:, order]),
+        plants.input_delay,
+        out,
+    )
+    kw = dict(t_end=8.0, dt=0.01, keep=range(13), backend="numba", rate_limit=0.4)
+    a = simulate_batch(plants, PID, **kw)
+    b = simulate_batch(moved, PID, **kw)
+    np.testing.assert_allclose(b.depth, a.depth, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.stern_plane, a.stern_plane, rtol=0, atol=1e-12)
+    for name, x in a.metrics.columns().items():
+        np.testing.assert_allclose(getattr(b.metrics, name), x, rtol=1e-12, atol=1e-12)
+
+
+@needs_numba
 def test_envelope_of_negative_depths_and_diverged_lanes_is_the_pointwise_range():
     plants = PlantBatch.from_plants(vehicles(70, spread=0.6, seed=2))
     res = simulate_batch(
