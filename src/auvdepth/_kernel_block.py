@@ -88,14 +88,7 @@ def _new_block(
     for j in range(B):
         S[_SIZE * B + j] = 1.0
         S[_SG * B + j] = 1.0
-        S[_TH10 * B + j] = np.inf  # progress inert until the final command step
-        S[_TH90 * B + j] = np.inf
-        S[_EL * B + j] = -np.inf
-        S[_EH * B + j] = np.inf
-        S[_T10 * B + j] = np.nan
-        S[_T90 * B + j] = np.nan
-        S[_EMAX * B + j] = -np.inf
-        S[_LOUT * B + j] = -1.0
+        _reset_progress(S, j)  # inert until the final command step
         S[_ALIVE * B + j] = 1.0 if j < m else 0.0
         S[_DIVT * B + j] = np.nan
     ndl = np.zeros(B, dtype=np.int64)
@@ -239,24 +232,30 @@ def _start_progress(
         sgn = -1.0 if sz < 0.0 else 1.0
         S[_SG * B + j] = sgn
         S[_Y0S * B + j] = y * sgn
+        _reset_progress(S, j)
         a_s = abs(sz)
-        if 0.0 < a_s < np.inf:
+        if 0.0 < a_s < np.inf:  # (else no step, metrics undefined: stays inert)
             S[_TH10 * B + j] = first_reaching(a_s, 0.1)
             S[_TH90 * B + j] = first_reaching(a_s, 0.9)
             lo, hi = band_edges(a_s, sband)
             S[_EL * B + j] = lo
             S[_EH * B + j] = hi
-        else:  # no step (metrics undefined): nothing crosses, nothing is outside
-            S[_TH10 * B + j] = np.inf
-            S[_TH90 * B + j] = np.inf
-            S[_EL * B + j] = -np.inf
-            S[_EH * B + j] = np.inf
-        S[_T10 * B + j] = np.nan
-        S[_T90 * B + j] = np.nan
-        S[_EMAX * B + j] = -np.inf
-        S[_LOUT * B + j] = -1.0
-        S[_ESLAST * B + j] = 0.0
-        S[_ESAFTER * B + j] = 0.0
+
+
+def _reset_progress(S: Any, j: int) -> None:  # pragma: no cover - numba
+    """Lane j's progress records cleared and its thresholds inert (+-inf: nothing
+    crosses, nothing is outside the band)."""
+    B = BLOCK
+    S[_TH10 * B + j] = np.inf
+    S[_TH90 * B + j] = np.inf
+    S[_EL * B + j] = -np.inf
+    S[_EH * B + j] = np.inf
+    S[_T10 * B + j] = np.nan
+    S[_T90 * B + j] = np.nan
+    S[_EMAX * B + j] = -np.inf
+    S[_LOUT * B + j] = -1.0
+    S[_ESLAST * B + j] = 0.0
+    S[_ESAFTER * B + j] = 0.0
 
 
 #: Order keys: int64 with the order of the doubles (-0.0 just below +0.0), see _order_key.

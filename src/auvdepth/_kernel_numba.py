@@ -269,6 +269,7 @@ def _bind_helpers() -> None:
         "_new_block",
         "_finish_block",
         "_start_progress",
+        "_reset_progress",
         "_record_crossings",
         "_stop_diverged",
         "first_reaching",
