@@ -82,9 +82,9 @@ from ._simd import (
 assert BLOCK % W == 0
 
 
-def _plant_state(S: Any, o: int) -> tuple[Any, ...]:  # pragma: no cover - numba
-    """Lanes o .. o + W - 1 of a block: phi (16 vecs, row-major), gamma0, gamma1 (4 each),
-    x (4), y and the mask of live lanes."""
+def _plant(S: Any, o: int) -> tuple[Any, ...]:  # pragma: no cover - numba
+    """The plants of lanes o .. o + W - 1 of a block: phi (16 vecs, row-major), gamma0,
+    gamma1 (4 each)."""
     B = BLOCK
     return (
         vload(S, (_PH + 0) * B + o),
@@ -111,6 +111,13 @@ def _plant_state(S: Any, o: int) -> tuple[Any, ...]:  # pragma: no cover - numba
         vload(S, (_G1 + 1) * B + o),
         vload(S, (_G1 + 2) * B + o),
         vload(S, (_G1 + 3) * B + o),
+    )
+
+
+def _lane_state(S: Any, o: int) -> tuple[Any, ...]:  # pragma: no cover - numba
+    """x (4 vecs), y and the mask of live lanes of lanes o .. o + W - 1 of a block."""
+    B = BLOCK
+    return (
         vload(S, (_X + 0) * B + o),
         vload(S, (_X + 1) * B + o),
         vload(S, (_X + 2) * B + o),
@@ -211,38 +218,8 @@ def _make_group4(
         sband = cf[11]
         sat_thr = cf[12]
         # plant (reloaded when lanes diverge: _stop_diverged zeroes theirs)
-        (
-            p00,
-            p01,
-            p02,
-            p03,
-            p10,
-            p11,
-            p12,
-            p13,
-            p20,
-            p21,
-            p22,
-            p23,
-            p30,
-            p31,
-            p32,
-            p33,
-            g00,
-            g01,
-            g02,
-            g03,
-            g10,
-            g11,
-            g12,
-            g13,
-            x0,
-            x1,
-            x2,
-            x3,
-            y,
-            alive,
-        ) = _plant_state(S, o)
+        P = _plant(S, o)
+        x0, x1, x2, x3, y, alive = _lane_state(S, o)
         ndz = vne(vload(S, _NDZ * B + o), 0.0)
         # controller and actuator
         der = vload(S, _DER * B + o)
@@ -339,6 +316,32 @@ def _make_group4(
                 w1 = vsel(ndz, a_prev, vload(gather, W))
                 vstore(ring, slot * B + o, a)
                 slot = slot + 1 if slot + 1 < L else 0
+            (
+                p00,
+                p01,
+                p02,
+                p03,
+                p10,
+                p11,
+                p12,
+                p13,
+                p20,
+                p21,
+                p22,
+                p23,
+                p30,
+                p31,
+                p32,
+                p33,
+                g00,
+                g01,
+                g02,
+                g03,
+                g10,
+                g11,
+                g12,
+                g13,
+            ) = P  # (free: the tuple's elements are values)
             v0 = vfma(g00, w0, vfma(p03, x3, vfma(p02, x2, vfma(p01, x1, vmul(p00, x0)))))
             v1 = vfma(g01, w0, vfma(p13, x3, vfma(p12, x2, vfma(p11, x1, vmul(p10, x0)))))
             v2 = vfma(g02, w0, vfma(p23, x3, vfma(p22, x2, vfma(p21, x1, vmul(p20, x0)))))
@@ -381,38 +384,8 @@ def _make_group4(
                     vstore(S, _YV * B + o, y)
                     vstore(S, _NRM * B + o, nr)
                     _stop_diverged(S, bound2, (k + 1) * dt, o, o + W)
-                    (
-                        p00,
-                        p01,
-                        p02,
-                        p03,
-                        p10,
-                        p11,
-                        p12,
-                        p13,
-                        p20,
-                        p21,
-                        p22,
-                        p23,
-                        p30,
-                        p31,
-                        p32,
-                        p33,
-                        g00,
-                        g01,
-                        g02,
-                        g03,
-                        g10,
-                        g11,
-                        g12,
-                        g13,
-                        x0,
-                        x1,
-                        x2,
-                        x3,
-                        y,
-                        alive,
-                    ) = _plant_state(S, o)
+                    P = _plant(S, o)
+                    x0, x1, x2, x3, y, alive = _lane_state(S, o)
         # what _finish_block reads (the rest is in S already)
         vstore(S, _AP * B + o, ap)
         vstore(S, _EV * B + o, em)  # the last sample's error
