@@ -18,8 +18,9 @@ dt = 0.01 s (6001 samples). Everything is measured in this process, in this run:
   product.
 * flop-count lower bound: arithmetic per variant and sample of the matrix-vector update
   and the controller (and, printed beside it, with the metrics the batch computes),
-  divided by the peak float64 rate of this machine measured with a large matrix product
-  (numpy/BLAS, all cores; with threadpoolctl also one core, for the 1-thread kernel).
+  counted for the case's settings (:func:`flops_per_sample`), divided by the peak float64
+  rate of this machine measured with a large matrix product (numpy/BLAS, all cores; with
+  threadpoolctl also one core, for the 1-thread kernel).
 * throughput at N = 10^4 and 10^5 (saturation on, as in a robustness study).
 * ``--million``: a 10^6-variant robustness study in a subprocess, its wall time and peak
   RSS (resource.getrusage of the child).
@@ -55,19 +56,51 @@ PD = ControllerGains(kp=0.2236, kd=0.3401)
 T_END, DT, N_CASE = 60.0, 0.01, 1000
 STEPS = round(T_END / DT) + 1
 
-# Arithmetic of one variant and one sample (PD on the measurement, no delay, no limit):
-# x <- phi x + gamma u: 16 mul + 16 add (12 of the product, 4 for gamma u) + 4 mul = 36;
-# controller: e = r - y (1), D = alpha D + g (s - s_prev) (4), u = kp e + I + D (3),
-# clip to the reachable set (2 add, 4 compare), lag a = a' + beta (w - a') (3) = 17.
-FLOPS_PER_VARIANT_STEP = 36 + 17
-# The floating-point operations the batch needs per variant and sample besides (the issue
-# asks for the metrics inside the batch), counted as the compiled kernel does them at
-# the least: divergence check |x|^2 < bound (4 mul, 3 add, 1 compare) 8; IAE (abs, add;
-# the error is the controller's without a pre-filter) 2; ISE (multiply-add) 2; peak
-# stern-plane angle (abs, max) 2; time at the limit (compare, add) 2; progress towards
-# the final command (multiply-add, max, one compare with the next 10 %/90 % threshold) 4;
-# settling band (2 compares) 2; envelope (min, max) 2 = 24.
-FLOPS_PER_VARIANT_STEP_WITH_METRICS = FLOPS_PER_VARIANT_STEP + 24
+
+def flops_per_sample(
+    n: int,
+    *,
+    filtered: bool,
+    integral: bool,
+    saturated: bool,
+    rate_limited: bool,
+    lagged: bool,
+) -> tuple[int, int]:
+    """Floating-point operations per variant and sample: (the loop, the loop and what
+    the batch computes besides), each counted once, at the least, for these settings.
+
+    The loop: x <- phi x + gamma a, n^2 mul + n (n - 1) add for phi x and n mul + n add
+    for gamma a (36 for n = 4); the controller: e = r - y (1), D = g (s - s_prev) (2;
+    alpha D + with a derivative filter, 2 more), u = kp e + D (2; + I with an integral, 1
+    more, and its update I += ki dt e, 2 more), with a travel limit the clip to it (2
+    compares), with a rate limit the reachable set a' +- band (2 add, 2 compare), with an
+    actuator lag a = a' + beta (w - a') (3). Terms a setting switches off are not
+    computed by the kernels either (a multiply by 0, a clip at +-inf, a lag of 1).
+
+    Besides (the issue asks for the metrics inside the batch): the divergence check
+    |x|^2 < bound (n mul, n - 1 add, 1 compare; 8); IAE (abs, add; the error is the
+    controller's without a pre-filter) 2; ISE (multiply-add) 2; peak stern-plane angle
+    (abs, max) 2; with a travel limit the time at it (compare, add) 2; progress towards
+    the final command (multiply-add, max, one compare with the next 10 %/90 % threshold)
+    4; settling band (2 compares) 2; envelope (min, max) 2.
+    """
+    loop = n * n + n * (n - 1) + 2 * n
+    loop += 1 + 2 + 2 * filtered + 2 + 3 * integral
+    loop += 2 * saturated + 4 * rate_limited + 3 * lagged
+    besides = (2 * n) + 2 + 2 + 2 + 2 * saturated + 4 + 2 + 2
+    return loop, loop + besides
+
+
+# the case's loop settings (python-control's loop has no limits and no lag)
+CASE = {"saturation": None, "rate_limit": None, "actuator_time_constant": 0.0}
+FLOPS_PER_VARIANT_STEP, FLOPS_PER_VARIANT_STEP_WITH_METRICS = flops_per_sample(
+    4,
+    filtered=PD.derivative_filter_time > 0.0,
+    integral=PD.ki != 0.0,
+    saturated=CASE["saturation"] is not None,
+    rate_limited=CASE["rate_limit"] is not None,
+    lagged=CASE["actuator_time_constant"] > 0.0,
+)
 
 
 def variants(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -204,7 +237,7 @@ def main() -> None:
                     PD,
                     t_end=T_END,
                     dt=DT,
-                    saturation=None,
+                    **CASE,
                     keep=range(m),
                     backend=backend,
                     threads=threads,

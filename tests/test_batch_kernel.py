@@ -4,13 +4,16 @@ The kernel as a whole is checked against the single-loop simulator and the numpy
 in test_batch.py. Here: the exact division-free progress thresholds (against the
 division they replace, one ulp either side), the order keys of the envelope, the
 per-lane exact ZOH (against the batched numpy one, itself checked against scipy), that a
-lane's bits do not depend on which variant of the 4-state pass its batch takes nor on the
-SIMD width (and that doing without FMA changes only rounding), and a run with numba's
-bounds checking on (the kernel itself runs without).
+lane's bits do not depend on which variant of the 4-state pass its batch takes (nor on
+the terms a pass leaves out because the settings make them identities) nor on the SIMD
+width (and that doing without FMA changes only rounding), the 4-state pass's kept series
+of diverging lanes, the threads' lane ranges and envelope folding, and a run with
+numba's bounds checking on (the kernel itself runs without).
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 import subprocess
 import sys
@@ -22,14 +25,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from auvdepth import _kernel_numba as kn
+from auvdepth._kernel_block import envelope_fold, envelope_start
 from auvdepth.batch import (
+    _RANGE_ALIGN,
     _TAYLOR_DEGREE,
     PlantBatch,
+    _lane_ranges,
     _split_delays,
     discretize_batch,
     simulate_batch,
 )
 from auvdepth.controller import ControllerGains
+from auvdepth.simulate import simulate
 from test_batch import HAVE_NUMBA, PID, vehicles
 
 needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed (optional)")
@@ -182,6 +189,95 @@ def test_the_4_state_kernel_measures_any_state(out):
     np.testing.assert_allclose(b.stern_plane, a.stern_plane, rtol=0, atol=1e-12)
     for name, x in a.metrics.columns().items():
         np.testing.assert_allclose(getattr(b.metrics, name), x, rtol=1e-12, atol=1e-12)
+
+
+@needs_numba
+@pytest.mark.parametrize(
+    ("gains", "kwargs"),
+    [
+        # PD on the measurement, no travel limit: no clip, no filter, no integral
+        (ControllerGains(kp=0.2236, kd=0.3401), {"saturation": None}),
+        # filtered PD on the error, rate limit without a travel limit: no +-sat, no integral
+        (
+            ControllerGains(kp=0.3, kd=0.4, derivative_filter_time=0.05),
+            {"saturation": None, "rate_limit": 0.4, "derivative_on": "error"},
+        ),
+    ],
+)
+def test_the_4_state_pass_without_identity_terms_gives_the_bits_of_the_one_with(
+    gains, kwargs, monkeypatch
+):
+    # the pass specialised on the settings leaves out the clip at +-inf, alpha D with
+    # alpha = 0 and the integral with ki = 0; the one computing them gets the same bits
+    plants = PlantBatch.from_plants(vehicles(20, spread=0.4, seed=4))
+    kw = dict(t_end=8.0, dt=0.01, keep=range(0, 20, 3), backend="numba", **kwargs)
+    used = []
+    original = kn.compiled_kernel
+
+    def recording(*args, **kw_):
+        used.append(original(*args, **kw_))
+        return used[-1]
+
+    monkeypatch.setattr(kn, "compiled_kernel", recording)
+    fast = simulate_batch(plants, gains, **kw)
+    monkeypatch.setattr(
+        kn, "compiled_kernel", lambda *a, **k: recording(*a, **k, specialise=False)
+    )
+    generic = simulate_batch(plants, gains, **kw)
+    assert used[0] is not used[1]  # two passes ran (the comparison can fail)
+    for name, x in fast.metrics.columns().items():
+        np.testing.assert_array_equal(getattr(generic.metrics, name), x, err_msg=name)
+    np.testing.assert_array_equal(generic.depth, fast.depth)
+    np.testing.assert_array_equal(generic.stern_plane, fast.stern_plane)
+    np.testing.assert_array_equal(generic.envelope_min, fast.envelope_min)
+    np.testing.assert_array_equal(generic.envelope_max, fast.envelope_max)
+
+
+@needs_numba
+def test_kept_series_of_4_state_lanes_stop_where_the_single_loop_does():
+    # kp = 12 rad/m destabilises 7 of these 16 vehicles within 20 s
+    plants = vehicles(16, spread=0.6, seed=2)
+    gains = ControllerGains(kp=12.0, kd=0.3)
+    kw = dict(t_end=20.0, dt=0.01, saturation=None)
+    res = simulate_batch(plants, gains, keep=range(16), backend="numba", threads=2, **kw)
+    assert 0 < int(np.sum(res.metrics.diverged)) < 16
+    for i, plant in enumerate(plants):
+        single = simulate(plant, gains, **kw)
+        assert bool(res.metrics.diverged[i]) == single.diverged
+        n = single.depth.size  # simulate's series stop at the last sample inside
+        assert np.all(np.isnan(res.depth[i, n:])) and np.all(np.isnan(res.stern_plane[i, n:]))
+        scale = max(1.0, float(np.max(np.abs(single.depth))))
+        np.testing.assert_allclose(res.depth[i, :n], single.depth, rtol=0, atol=1e-12 * scale)
+        a_scale = max(1e-3, float(np.max(np.abs(single.stern_plane))))
+        np.testing.assert_allclose(
+            res.stern_plane[i, :n], single.stern_plane, rtol=0, atol=1e-12 * a_scale
+        )
+
+
+@settings(max_examples=200, deadline=None)
+@given(n=st.integers(1, 5000), parts=st.integers(1, 8))
+def test_lane_ranges_cover_the_batch_in_shrinking_aligned_ranges(n, parts):
+    ranges = _lane_ranges(n, parts)
+    assert ranges[0][0] == 0 and ranges[-1][1] == n
+    assert all(a[1] == b[0] for a, b in itertools.pairwise(ranges))  # contiguous, in order
+    assert all(lo % _RANGE_ALIGN == 0 and hi > lo for lo, hi in ranges)
+    sizes = [hi - lo for lo, hi in ranges]
+    assert sizes == sorted(sizes, reverse=True)
+    if parts == 1:
+        assert ranges == [(0, n)]
+    else:  # the last ranges are single groups: threads end about a group apart
+        assert sizes[-1] <= _RANGE_ALIGN
+
+
+def test_envelope_fold_is_the_min_and_max_over_lane_positions():
+    rng = np.random.default_rng(3)
+    lo_env, hi_env = rng.normal(size=(2, 50 * 8))
+    lo, hi = np.empty(50), np.empty(50)
+    envelope_fold(lo_env, hi_env, 8, lo, hi)
+    np.testing.assert_array_equal(lo, lo_env.reshape(50, 8).min(axis=1))
+    np.testing.assert_array_equal(hi, hi_env.reshape(50, 8).max(axis=1))
+    envelope_start(lo_env, hi_env)
+    assert np.all(lo_env == np.inf) and np.all(hi_env == -np.inf)
 
 
 @needs_numba

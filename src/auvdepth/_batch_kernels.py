@@ -214,7 +214,7 @@ def _numpy_loop(
         lo = np.maximum(a_prev - band, -sat)
         hi = np.minimum(a_prev + band, sat)
         w = np.where(u < lo, lo, np.where(u > hi, hi, u))
-        a = a_prev + beta * (w - a_prev)
+        a = w if beta == 1.0 else a_prev + beta * (w - a_prev)  # 1: no lag
         ie = ki_dt * err
         if aw == 1:
             integral = integral + (ie + aw_gain * (w - u))

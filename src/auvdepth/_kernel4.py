@@ -51,7 +51,6 @@ from ._kernel_block import (  # work-array rows; helpers (rebound to compiled on
     _finish_block,
     _new_block,
     _record_crossings,
-    _record_kept,
     _start_progress,
     _stop_diverged,
 )
@@ -152,21 +151,38 @@ def _progress_state(S: Any, o: int) -> tuple[Any, ...]:  # pragma: no cover - nu
 
 
 def _make_group4(
-    plain: bool, limited: bool, aw: int, on_error: bool, out: int, tracked: bool
+    plain: bool,
+    limited: bool,
+    aw: int,
+    on_error: bool,
+    out: int,
+    tracked: bool,
+    saturated: bool,
+    lagged: bool,
+    filtered: bool,
+    integrating: bool,
 ) -> Any:
     """All samples of one group of ``W`` lanes, specialised (numba compiles the closure
     with these constants) on
 
     * ``plain``: no whole-sample input delay and gamma1 = 0 in the batch, so the held
       input is a_k itself (no delay ring, no gamma1 term);
-    * ``limited``: a finite rate limit (else the reachable set is the saturation range);
+    * ``limited``: a finite rate limit (the reachable set a_{k-1} +- band);
     * the anti-windup code ``aw``, the derivative's input and the output state ``out``
       (``CI_ANTI_WINDUP``, ``CI_ON_ERROR``, ``CI_OUTPUT`` of ``_batch_kernels``);
     * ``tracked``: the tracked reference differs from the raw command (a pre-filter), so
-      the metrics' error rr - y is not the controller's r - y.
+      the metrics' error rr - y is not the controller's r - y;
+    * ``saturated``: a finite travel limit (else no clip to +-sat and no time at the
+      limit: both would compare with infinity);
+    * ``lagged``: an actuator lag (beta < 1; without one the applied angle is the
+      commanded one, as in ``sampling._run_loop``);
+    * ``filtered``: a derivative filter (alpha > 0; else no alpha D term);
+    * ``integrating``: an integral term (ki > 0 or an anti-windup scheme; else the
+      integral stays 0, as ``sampling._run_loop`` skips it).
 
     The specialisations drop operations that would add or select nothing (gamma1 u1 = 0
-    changes at most the sign of a zero), so a lane gets the same bits in any batch.
+    or alpha D = 0 change at most the sign of a zero term, which cannot reach u: the
+    integral is never -0), so a lane gets the same bits in any batch and in every pass.
     ``vfma`` is bound to :func:`auvdepth._simd.make_fma` for this host while the kernel
     compiles (one rounding where the CPU has FMA, as ``_kernel_block._fma``).
     """
@@ -177,11 +193,9 @@ def _make_group4(
         ring: Any,
         off0: Any,
         gather: Any,
-        kept: Any,
-        keep_rows: Any,
+        series: Any,
         has_kept: bool,
-        depth_keep: Any,
-        stern_keep: Any,
+        ks: Any,
         ref: Any,
         raw: Any,
         cf: Any,
@@ -196,10 +210,12 @@ def _make_group4(
 
         ``ring`` (L * BLOCK, row-major (L, BLOCK)) holds the applied angles of the last
         L samples, ``off0[j]`` = L - n_j for the whole-sample delay n_j of lane j, and
-        ``gather`` is scratch for 2 W doubles (not used when ``plain``). ``env_lo``,
-        ``env_hi`` (K W) hold per sample the running min / max of y_k of each lane
-        position over the live lanes of the groups run so far
-        (``_simd.envelope_update``).
+        ``gather`` is scratch for 2 W doubles (not used when ``plain``), ``ks`` holds
+        0.0, 1.0, .., K - 1 (the sample numbers as doubles, loaded, not counted). When
+        ``has_kept``, ``series`` (2 K W, all NaN on entry) receives y_k and a_k of the
+        group's live lanes (rows k and K + k of W each). ``env_lo``, ``env_hi`` (K W) hold
+        per sample the running min / max of y_k of each lane position over the live
+        lanes of the groups run so far (``_simd.envelope_update``).
         """
         B = BLOCK
         K = ref.shape[0]
@@ -223,7 +239,9 @@ def _make_group4(
         ndz = vne(vload(S, _NDZ * B + o), 0.0)
         # controller and actuator
         der = vload(S, _DER * B + o)
-        spr = vload(S, _SPR * B + o)
+        spr = vload(S, _SPR * B + o)  # s_{k-1}; on the measurement (s = -y) kept as -s
+        if not on_error:
+            spr = vneg(spr)
         ig = vload(S, _INT * B + o)
         ap = vload(S, _AP * B + o)
         # streaming metrics
@@ -241,34 +259,43 @@ def _make_group4(
         vstore(S, _AEP * B + o, vabs(em))
         vstore(S, _SEP * B + o, vmul(em, em))
         slot = 0
-        kf = vsplat(0.0)  # k in every lane (exact: k < 2^53)
         for k in range(K):
             rr = raw[k]
+            kf = vsplat(ks[k])  # k in every lane (exact: k < 2^53)
             if k == k0:
                 vstore(S, _YV * B + o, y)
                 _start_progress(S, final, sband, o, o + W)
                 sg, ny0s, thn, el, eh, emax = _progress_state(S, o)
-                prev_out = veq(vload(S, _LOUT * B + o), vsub(kf, 1.0))
-            if has_kept:
-                vstore(S, _YV * B + o, y)
-                _record_kept(S, _YV, kept, keep_rows, depth_keep, k, o, o + W)
+                prev_out = veq(vload(S, _LOUT * B + o), vsplat(k - 1.0))
+            if has_kept:  # y_k of the live lanes (the series start all NaN)
+                vstore_where(series, k * W, y, alive)
             envelope_update(env_lo, env_hi, k * W, y, alive)  # of the live lanes
             # controller and actuator (as sampling._run_loop)
             e = vsub(ref[k], y)
-            s = e if on_error else vneg(y)
-            d = vfma(alpha, der, vmul(d_gain, vsub(s, spr)))
-            der = d
-            spr = s
-            u = vadd(vfma(kp, e, ig), d)
-            if limited:
-                lo = vsub(ap, band)
-                lo = vsel(vlt(lo, -sat), -sat, lo)
-                hi = vadd(ap, band)
-                hi = vsel(vgt(hi, sat), sat, hi)
-                w = vsel(vlt(u, lo), lo, vsel(vgt(u, hi), hi, u))
+            if on_error:
+                ds = vsub(e, spr)
+                spr = e
+            else:  # (-y) - (-y_{k-1}) = y_{k-1} - y, the same bits without a negation
+                ds = vsub(spr, y)
+                spr = y
+            if filtered:
+                d = vfma(alpha, der, vmul(d_gain, ds))
+                der = d
             else:
+                d = vmul(d_gain, ds)
+            u = vadd(vfma(kp, e, ig), d)
+            if limited:  # the set reachable in one sample, within the travel
+                lo = vsub(ap, band)
+                hi = vadd(ap, band)
+                if saturated:
+                    lo = vsel(vlt(lo, -sat), -sat, lo)
+                    hi = vsel(vgt(hi, sat), sat, hi)
+                w = vsel(vlt(u, lo), lo, vsel(vgt(u, hi), hi, u))
+            elif saturated:
                 w = vsel(vlt(u, -sat), -sat, vsel(vgt(u, sat), sat, u))
-            a = vfma(beta, vsub(w, ap), ap)
+            else:
+                w = u
+            a = vfma(beta, vsub(w, ap), ap) if lagged else w
             a_prev = ap
             ap = a
             if aw == 1:  # back-calculation
@@ -277,7 +304,7 @@ def _make_group4(
                 ie = vmul(ki_dt, e)
                 skip = mand(vne(w, u), vgt(vmul(ie, vsub(u, w)), 0.0))
                 ig = vsel(skip, ig, vadd(ig, ie))
-            else:
+            elif integrating:
                 ig = vfma(ki_dt, e, ig)
             # streaming metrics: sums of |e|, e^2 and of the samples at the travel limit
             em = vsub(rr, y) if tracked else e
@@ -285,7 +312,8 @@ def _make_group4(
             ise = vfma(em, em, ise)
             aa = vabs(a)
             peak = vsel(vgt(aa, peak), aa, peak)
-            satt = vsel(vge(aa, sat_thr), vadd(satt, 1.0), satt)
+            if saturated:
+                satt = vsel(vge(aa, sat_thr), vadd(satt, 1.0), satt)
             # progress es = (y - y0) sg, compared with exact thresholds
             es = vfma(y, sg, ny0s)
             esp = esv
@@ -299,7 +327,6 @@ def _make_group4(
             prev_out = outside
             vstore_where(S, _ESLAST * B + o, es, outside)
             vstore_where(S, _LOUT * B + o, kf, outside)
-            kf = vadd(kf, 1.0)
             # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1} (zero before t_0:
             # the ring's slots not yet written)
             if plain:
@@ -364,9 +391,8 @@ def _make_group4(
                 y = v2
             else:
                 y = v3
-            if has_kept:
-                vstore(S, _AP * B + o, a)
-                _record_kept(S, _AP, kept, keep_rows, stern_keep, k, o, o + W)
+            if has_kept:  # a_k of the live lanes
+                vstore_where(series, (K + k) * W, a, alive)
             bad = vnlt(nr, bound2)
             if many(mor(crossed, bad)):  # rare (one test for both events)
                 if many(crossed):  # a lane first reached 10 % or 90 %
@@ -398,13 +424,16 @@ def _make_group4(
     return group4
 
 
-def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool]) -> Any:
+def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool, bool, bool, bool, bool]) -> Any:
     """The block kernel for 4-state plants around the :func:`_make_group4` loop of
     ``variant`` (its arguments), which ``_kernel_numba.compiled_kernel`` binds to
     ``_GROUP4`` while this kernel compiles (the kernel's cache key holds ``variant``).
 
-    Same arguments and outputs as ``_kernel_general._numba_block_kernel``. A lane's
-    arithmetic does not depend on its group, block or batch.
+    Same arguments and outputs as ``_kernel_general._numba_block_kernel``, except the
+    envelope: ``env_lo``, ``env_hi`` have K W entries, the running min / max of each SIMD
+    lane position at each sample (row-major (K, W)), which the caller folds over the
+    positions (:func:`_kernel_numba.envelope_width`; a call then allocates and reduces
+    nothing of size K W). A lane's arithmetic does not depend on its group, block or batch.
 
     The kernel must read ``variant`` (a closure variable): numba's cache keys a closure
     on its variables' values, and the kernel's code includes the group loop it calls.
@@ -425,8 +454,8 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool]) -> Any:
         metrics: Any,
         depth_keep: Any,
         stern_keep: Any,
-        env_min: Any,
-        env_max: Any,
+        env_lo: Any,
+        env_hi: Any,
     ) -> None:  # pragma: no cover - numba
         plain = variant[0]
         B = BLOCK
@@ -435,8 +464,12 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool]) -> Any:
         k0 = ci[3]
         gather = np.zeros(2 * W)
         off0 = np.zeros(B, dtype=np.int64)
-        env_lo = np.full(K * W, np.inf)
-        env_hi = np.full(K * W, -np.inf)
+        n_kept = 0
+        for j in range(lane_lo, lane_hi):
+            if keep_slot[j] >= 0:
+                n_kept += 1
+        series = np.empty(2 * K * W if n_kept else 0)
+        ks = np.arange(K).astype(np.float64)
         for b0 in range(lane_lo, lane_hi, BLOCK):
             m = min(BLOCK, lane_hi - b0)
             S, ndl, ring, kept, keep_rows = _new_block(b0, m, nd, keep_slot)
@@ -456,17 +489,17 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool]) -> Any:
                 has_kept = False
                 for c in range(kept.shape[0]):
                     has_kept = has_kept or o <= kept[c] < o + W
+                if has_kept:
+                    series[:] = np.nan
                 _GROUP4(
                     S,
                     o,
                     flat,
                     off0,
                     gather,
-                    kept,
-                    keep_rows,
+                    series,
                     has_kept,
-                    depth_keep,
-                    stern_keep,
+                    ks,
                     ref,
                     raw,
                     cf,
@@ -474,17 +507,13 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool]) -> Any:
                     env_lo,
                     env_hi,
                 )
+                for c in range(kept.shape[0]):  # the kept lanes' series, if in this group
+                    j = kept[c] - o
+                    if 0 <= j < W:
+                        for k in range(K):
+                            depth_keep[keep_rows[c], k] = series[k * W + j]
+                            stern_keep[keep_rows[c], k] = series[(K + k) * W + j]
             _finish_block(S, metrics, b0, m, K, k0, dt, cf[11], ci[4] != 0, cf[12])
-        for k in range(K):  # the envelope of the lanes run here
-            mn = env_min[k]
-            mx = env_max[k]
-            for i in range(W):  # (no NaN in env_lo, env_hi)
-                lo = env_lo[k * W + i]
-                hi = env_hi[k * W + i]
-                mn = lo if lo < mn else mn
-                mx = hi if hi > mx else mx
-            env_min[k] = mn
-            env_max[k] = mx
 
     return kernel4
 

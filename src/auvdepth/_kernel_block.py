@@ -334,3 +334,27 @@ def _record_crossings(
             if es >= S[_TH90 * B + j]:
                 S[_T90 * B + j] = tprev + h * (0.9 - pp) / (p - pp)
                 S[_TH90 * B + j] = np.inf
+
+
+def envelope_start(lo: Any, hi: Any) -> None:  # pragma: no cover - numba
+    """Envelope work arrays before any lane: +inf in ``lo``, -inf in ``hi``."""
+    for i in range(lo.shape[0]):
+        lo[i] = np.inf
+        hi[i] = -np.inf
+
+
+def envelope_fold(
+    lo_env: Any, hi_env: Any, width: int, lo: Any, hi: Any
+) -> None:  # pragma: no cover - numba
+    """``lo`` [k], ``hi`` [k] = min / max of the ``width`` entries k width .. (k + 1) width
+    - 1 of the work arrays (a kernel's running envelope per lane position; no NaN)."""
+    for k in range(lo.shape[0]):
+        mn = lo_env[k * width]
+        mx = hi_env[k * width]
+        for i in range(1, width):
+            a = lo_env[k * width + i]
+            b = hi_env[k * width + i]
+            mn = a if a < mn else mn
+            mx = b if b > mx else mx
+        lo[k] = mn
+        hi[k] = mx

@@ -196,7 +196,7 @@ def _numba_block_kernel(
                 hi = ap + band
                 hi = sat if hi > sat else hi
                 w = lo if u < lo else (hi if u > hi else u)
-                a = ap + beta * (w - ap)
+                a = w if beta == 1.0 else ap + beta * (w - ap)  # 1: no lag
                 a_prev[j] = a
                 rs[j] = a
                 err[j] = e

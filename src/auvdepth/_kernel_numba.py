@@ -26,6 +26,7 @@ module, to compiled functions (:func:`_rebind`) before the first kernel compiles
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import os
 import sys
@@ -33,6 +34,8 @@ import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from . import _batch_kernels, _kernel_block, _kernel_general
 from ._kernel_block import (  # noqa: F401 - re-exported for the tests
@@ -48,8 +51,10 @@ _LOCK = threading.Lock()
 _CACHE = os.environ.get("AUVDEPTH_NUMBA_CACHE", "1") != "0"
 
 
+@functools.cache
 def numba_available() -> bool:
-    """True if numba can be imported."""
+    """True if numba can be imported (found once per process: the import statement costs
+    ~50 us even when numba is loaded)."""
     try:
         import numba  # noqa: F401
     except ImportError:
@@ -277,8 +282,8 @@ def _bind_helpers() -> None:
         "_inside_band",
     ):
         _rebind(name, _jit(numba)(PYTHON_FUNCTIONS.get(name, getattr(_kernel_block, name))))
-    # inlined (numba IR): a call from the SIMD loop would spill every vector register
-    # (all are caller-saved) at each sample of a group with kept lanes
+    # inlined (numba IR) into the general kernel's sample loop (a call there would spill
+    # the loop's vector registers, all caller-saved, at each sample of a kept block)
     inline: Any = numba.njit(
         nogil=True, cache=_CACHE, error_model="numpy", boundscheck=False, inline="always"
     )
@@ -311,21 +316,45 @@ def _jit(numba: Any) -> Any:
 
 
 def compiled_kernel(
-    args: tuple[Any, ...], plain: bool, limited: bool, tracked: bool = True
+    args: tuple[Any, ...],
+    plain: bool,
+    limited: bool,
+    tracked: bool = True,
+    specialise: bool = True,
 ) -> Any:
     """The numba-compiled block kernel for these call arguments.
 
     For 4-state plants :func:`_make_kernel4` with the group loop for ``plain``,
-    ``limited``, ``tracked`` and the settings in ``ci`` (``args[7]``), else
-    :func:`_numba_block_kernel`. Compiled (or
-    loaded from numba's on-disk cache) on first use of each variant, with the vector
-    width of :func:`_forced_vector_width`.
+    ``limited``, ``tracked`` and the settings in ``cf``, ``ci`` (``args[6]``,
+    ``args[7]``; see :func:`auvdepth._kernel4._make_group4`), else
+    :func:`_numba_block_kernel`. Compiled (or loaded from numba's on-disk cache) on first
+    use of each variant, with the vector width of :func:`_forced_vector_width`.
+
+    ``specialise=False`` (for the tests) takes the 4-state pass with the clip to +-sat,
+    the derivative filter and the integral computed whatever the settings (they then
+    compare with infinity, multiply by 0 or add 0: the same bits).
     """
+    n = args[0].shape[0]
+    cf, ci = args[6], args[7]
+    aw = int(ci[_batch_kernels.CI_ANTI_WINDUP])
+    variant = (
+        plain,
+        limited,
+        aw,
+        bool(ci[_batch_kernels.CI_ON_ERROR] != 0),
+        int(ci[_batch_kernels.CI_OUTPUT]),
+        tracked,
+        not specialise or bool(ci[_batch_kernels.CI_SATURATED] != 0),
+        bool(cf[_batch_kernels.CF_BETA] != 1.0),
+        not specialise or bool(cf[_batch_kernels.CF_ALPHA] != 0.0),
+        not specialise or aw != 0 or bool(cf[_batch_kernels.CF_KI_DT] != 0.0),
+    )
+    quick = (variant if n == 4 else None, tuple(map(_arg_kind, args)))
+    kernel = _QUICK.get(quick)
+    if kernel is not None:  # (numba.typeof of 16 arguments costs ~0.2 ms per batch)
+        return kernel
     import numba
 
-    n = args[0].shape[0]
-    ci = args[7]
-    variant = (plain, limited, int(ci[2]), bool(ci[1] != 0), int(ci[0]), tracked)
     signature = tuple(numba.typeof(a) for a in args)
     # one dispatcher per variant and argument types: a dispatcher compiling for new types
     # later would call whatever _GROUP4 is bound then
@@ -346,7 +375,47 @@ def compiled_kernel(
                     kernel = _jit(numba)(_kernel_general._numba_block_kernel)
                 kernel.compile(signature)
             _KERNELS[key] = kernel
+        _QUICK[quick] = kernel
     return kernel
+
+
+_QUICK: dict[Any, Any] = {}
+
+
+def _arg_kind(a: Any) -> Any:
+    """What numba's type of argument ``a`` depends on, found quickly: dtype, dimensions,
+    layout, alignment and write flag of an array, else the Python type."""
+    if isinstance(a, np.ndarray):
+        f = a.flags
+        return (a.dtype.str, a.ndim, f.c_contiguous, f.f_contiguous, f.aligned, f.writeable)
+    return type(a)
+
+
+def envelope_width(n: int) -> int:
+    """Entries per sample of the envelope arrays the kernel for ``n``-state plants takes:
+    the SIMD width for the 4-state kernel (one running min / max per lane position, folded
+    by the caller), else 1."""
+    if n != 4:
+        return 1
+    from ._simd import W
+
+    return int(W)
+
+
+_ENVELOPE: list[Any] = []
+
+
+def compiled_envelope() -> tuple[Any, Any]:
+    """``_kernel_block.envelope_start`` and ``envelope_fold`` compiled (without the GIL:
+    each kernel thread prepares and folds its own envelope arrays)."""
+    with _LOCK:
+        if not _ENVELOPE:
+            import numba
+
+            _ENVELOPE.extend(
+                _jit(numba)(f) for f in (_kernel_block.envelope_start, _kernel_block.envelope_fold)
+            )
+    return _ENVELOPE[0], _ENVELOPE[1]
 
 
 _ZOH: dict[int, Any] = {}

@@ -214,7 +214,7 @@ def _closed_loop(
         if hi > sat:
             hi = sat
         v = lo if u < lo else (hi if u > hi else u)
-        a += beta * (v - a)
+        a = v if beta == 1.0 else a + beta * (v - a)  # 1: no lag
         if ki_dt != 0.0 and not (v != u and ki_dt * e * (u - v) > 0.0):
             integral += ki_dt * e
         command[k] = u

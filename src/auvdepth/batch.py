@@ -553,14 +553,15 @@ def _run_numba(
     (``zoh`` = A, B, late and early part of each sample, into ``args``' phi, gamma0,
     gamma1) and simulate them.
 
-    The ranges (a few per thread, whole blocks) are taken from a shared counter by this
-    thread and the pool's, so a worker that wakes late (idle virtual CPUs can take
-    milliseconds) leaves less work behind; each thread keeps its own envelope.
+    The ranges (:func:`_lane_ranges`, shrinking towards the end) are taken in turn by
+    this thread and the pool's, so a worker that wakes late (idle virtual CPUs can take
+    milliseconds) leaves less work behind and the threads finish close together; each
+    thread keeps its own envelope arrays, folded here at the end.
     """
-    blocks = -(-N // kern.BLOCK)
-    parts = min(threads, blocks)
-    n_ranges = min(blocks, 4 * parts) if parts > 1 else 1
-    edges = [min(N, (blocks * i // n_ranges) * kern.BLOCK) for i in range(n_ranges + 1)]
+    parts = max(1, min(threads, -(-N // _RANGE_ALIGN)))
+    ranges = _lane_ranges(N, parts)
+    K = env_min.shape[0]
+    width = _kernel_numba.envelope_width(args[0].shape[0])
     # the 4-state pass without delay ring and gamma1 when no variant needs them; the
     # rate-limited pass only when there is a rate limit
     plain = not np.any(args[3]) and not np.any(zoh[3] > 0.0)
@@ -571,31 +572,58 @@ def _run_numba(
     )
     discretize = _kernel_numba.compiled_zoh(args[0].shape[0])
     phi, g0, g1 = args[:3]
-    if parts == 1:
-        discretize(*zoh, 0, N, _TAYLOR_DEGREE, phi, g0, g1)
-        kernel(*args, 0, N, metrics, depth, stern, env_min, env_max)
-        return
-    mins = [np.full_like(env_min, np.inf) for _ in range(parts)]
-    maxs = [np.full_like(env_max, -np.inf) for _ in range(parts)]
-    taken = iter(range(n_ranges))
+    mins: list[FloatArray] = []
+    maxs: list[FloatArray] = []
+    taken = iter(ranges)
     lock = threading.Lock()
 
-    def work(w: int) -> None:
+    start, fold = _kernel_numba.compiled_envelope()
+
+    def work() -> None:
+        lo_env, hi_env = np.empty(K * width), np.empty(K * width)
+        start(lo_env, hi_env)
         while True:
             with lock:
-                i = next(taken, None)
-            if i is None:
-                return
-            lo, hi = edges[i], edges[i + 1]
-            discretize(*zoh, lo, hi, _TAYLOR_DEGREE, phi, g0, g1)
-            kernel(*args, lo, hi, metrics, depth, stern, mins[w], maxs[w])
+                r = next(taken, None)
+            if r is None:
+                break
+            discretize(*zoh, *r, _TAYLOR_DEGREE, phi, g0, g1)
+            kernel(*args, *r, metrics, depth, stern, lo_env, hi_env)
+        lo, hi = np.empty(K), np.empty(K)
+        fold(lo_env, hi_env, width, lo, hi)  # over the lane positions
+        with lock:
+            mins.append(lo)
+            maxs.append(hi)
 
     # workers 1.. on the shared pool, worker 0 on this thread (the kernels release the GIL)
-    futures = [_pool(parts - 1).submit(work, w) for w in range(1, parts)]
+    futures = [_pool(parts - 1).submit(work) for _ in range(1, parts)]
     try:
-        work(0)
+        work()
     finally:
         for f in futures:
             f.result()  # waits for all; re-raises a kernel's exception
-    np.minimum.reduce([env_min, *mins], out=env_min)
-    np.maximum.reduce([env_max, *maxs], out=env_max)
+    for lo, hi in zip(mins, maxs, strict=True):
+        np.minimum(env_min, lo, out=env_min)
+        np.maximum(env_max, hi, out=env_max)
+
+
+#: Lane ranges start on multiples of the 4-state kernel's SIMD width (``_simd.W``), so
+#: that only a batch's last range has a partial group.
+_RANGE_ALIGN = 8
+
+
+def _lane_ranges(N: int, parts: int) -> list[tuple[int, int]]:
+    """Lanes 0 .. N - 1 cut for ``parts`` threads taking ranges in turn: each range a
+    quarter of the lanes left per thread (rounded up to whole SIMD groups), so the
+    ranges shrink to one group and the threads end within about a group's time of each
+    other; one range for one thread."""
+    if parts <= 1:
+        return [(0, N)]
+    out = []
+    lo = 0
+    while lo < N:
+        size = -(-(N - lo) // (2 * parts))
+        hi = min(N, lo + -(-size // _RANGE_ALIGN) * _RANGE_ALIGN)
+        out.append((lo, hi))
+        lo = hi
+    return out

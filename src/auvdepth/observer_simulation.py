@@ -128,7 +128,7 @@ def _run_observer_loop(
             lo = max(a_prev - band, -sat)
             hi = min(a_prev + band, sat)
             w = lo if u < lo else (hi if u > hi else u)
-            a = a_prev + beta * (w - a_prev)
+            a = w if beta == 1.0 else a_prev + beta * (w - a_prev)  # 1: no lag
             if aw == "back_calculation":
                 integral += ki_dt * e + aw_gain * (w - u)
             elif aw == "conditional":

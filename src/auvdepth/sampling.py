@@ -294,7 +294,7 @@ def _run_loop(
             if hi > sat:
                 hi = sat
             w = lo if u < lo else (hi if u > hi else u)
-            a = a_prev + beta * (w - a_prev)
+            a = w if beta == 1.0 else a_prev + beta * (w - a_prev)  # 1: no lag
             if aw == "back_calculation":
                 integral += ki_dt * e + aw_gain * (w - u)
             elif aw == "conditional":
