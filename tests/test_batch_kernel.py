@@ -27,14 +27,13 @@ from hypothesis import strategies as st
 from auvdepth import _kernel_numba as kn
 from auvdepth._kernel_block import envelope_fold, envelope_start
 from auvdepth.batch import (
-    _RANGE_ALIGN,
-    _TAYLOR_DEGREE,
     PlantBatch,
-    _lane_ranges,
     _split_delays,
     discretize_batch,
     simulate_batch,
 )
+from auvdepth.batch_discretize import _TAYLOR_DEGREE
+from auvdepth.batch_threads import _RANGE_ALIGN, _lane_ranges
 from auvdepth.controller import ControllerGains
 from auvdepth.simulate import simulate
 from test_batch import HAVE_NUMBA, PID, vehicles
