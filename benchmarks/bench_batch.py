@@ -158,15 +158,16 @@ def interleaved_best(fns: dict[str, object], rounds: int) -> dict[str, float]:
     """Best time of each function over ``rounds`` rounds that run them in turn.
 
     This machine's speed drifts (shared hosts): interleaving puts the peak-rate
-    measurement and the kernels under the same conditions before taking minima. A pause
-    follows the matrix product (key "peak"): BLAS threads keep spinning for a while after
-    it and would slow down whatever runs next.
+    measurement and the kernels under the same conditions before taking minima. Each
+    timed call follows an untimed one of the same function (steady state, as chunk after
+    chunk of a study: caches warm, worker threads awake). A pause follows the matrix
+    product (key "peak"): BLAS threads keep spinning for a while after it and would slow
+    down whatever runs next.
     """
-    for fn in fns.values():
-        fn()
     best = dict.fromkeys(fns, math.inf)
     for _ in range(rounds):
         for name, fn in fns.items():
+            fn()
             t0 = time.perf_counter()
             fn()
             best[name] = min(best[name], time.perf_counter() - t0)
