@@ -268,6 +268,13 @@ def test_lane_ranges_cover_the_batch_in_shrinking_aligned_ranges(n, parts):
         assert sizes[-1] <= _RANGE_ALIGN
 
 
+@needs_numba
+def test_lane_ranges_start_on_whole_simd_groups():
+    from auvdepth._simd import W
+
+    assert W == _RANGE_ALIGN == kn.envelope_width(4) and kn.envelope_width(3) == 1
+
+
 def test_envelope_fold_is_the_min_and_max_over_lane_positions():
     rng = np.random.default_rng(3)
     lo_env, hi_env = rng.normal(size=(2, 50 * 8))

@@ -54,8 +54,9 @@ def _run_numba(
 
     The ranges (:func:`_lane_ranges`, shrinking towards the end) are taken in turn by
     this thread and the pool's, so a worker that wakes late (idle virtual CPUs can take
-    milliseconds) leaves less work behind and the threads finish close together; each
-    thread keeps its own envelope arrays, folded here at the end.
+    milliseconds) leaves less work behind and the threads finish close together. Each
+    thread keeps its own envelope arrays and folds them over the lane positions (compiled,
+    without the GIL); this thread then combines the threads' envelopes.
     """
     parts = max(1, min(threads, -(-N // _RANGE_ALIGN)))
     ranges = _lane_ranges(N, parts)
@@ -112,10 +113,10 @@ _RANGE_ALIGN = 8
 
 
 def _lane_ranges(N: int, parts: int) -> list[tuple[int, int]]:
-    """Lanes 0 .. N - 1 cut for ``parts`` threads taking ranges in turn: each range a
-    quarter of the lanes left per thread (rounded up to whole SIMD groups), so the
-    ranges shrink to one group and the threads end within about a group's time of each
-    other; one range for one thread."""
+    """Lanes 0 .. N - 1 cut for ``parts`` threads taking ranges in turn: each range
+    1 / (2 parts) of the lanes left (half a thread's share; rounded up to whole SIMD
+    groups), so the ranges shrink to one group and the threads end within about a
+    group's time of each other; one range for one thread."""
     if parts <= 1:
         return [(0, N)]
     out = []
