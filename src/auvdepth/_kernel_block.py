@@ -3,9 +3,12 @@
 The layout of a block's work array, its set-up and its reduction to metrics, and the
 helpers both kernels call: exact division-free progress thresholds
 (:func:`first_reaching`, :func:`band_edges`), the 10 % / 90 % crossing record, order keys
-for the envelope's integer reductions and the multiply-add. Plain Python here (testable
-as such); :func:`auvdepth._kernel_numba.compiled_kernel` rebinds them to compiled
-functions in every kernel module before compiling a kernel.
+for the envelope's integer reductions and the multiply-add; and the set-up and fold of
+the per-thread envelope arrays (:func:`envelope_start`, :func:`envelope_fold`, compiled
+by :func:`auvdepth._kernel_numba.compiled_envelope` and called by each kernel thread).
+Plain Python here (testable as such); :func:`auvdepth._kernel_numba.compiled_kernel`
+rebinds the kernels' helpers to compiled functions in every kernel module before
+compiling a kernel.
 """
 
 from __future__ import annotations
