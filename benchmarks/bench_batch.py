@@ -291,11 +291,13 @@ def main() -> None:
         f"kernel discretises per lane in its threads, included above): {1e3 * t_disc:.2f} ms"
     )
 
+    saturated = {"t_end": T_END, "dt": DT, "saturation": math.radians(30)}
+    simulate_batch(plants.take(range(8)), PD, **saturated)  # compiles this loop, untimed
     for n in (10_000, 100_000):
         An, Bn = variants(n, seed=2)
         pb = PlantBatch(An, Bn, np.zeros(n), 3)
         t0 = time.perf_counter()
-        simulate_batch(pb, PD, t_end=T_END, dt=DT, saturation=math.radians(30))
+        simulate_batch(pb, PD, **saturated)
         t = time.perf_counter() - t0
         print(
             f"N = {n:>7d} (saturation 30 deg, {backends[0]}): {t:7.2f} s = {n / t:9.0f} variants/s"
