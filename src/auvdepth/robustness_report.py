@@ -30,7 +30,7 @@ from .simulate import SimulationResult
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from .robustness import RobustnessSettings
+    from .robustness_chunk import RobustnessSettings
 
 __all__ = [
     "CSV_LIMIT",
