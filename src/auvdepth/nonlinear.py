@@ -37,8 +37,10 @@ would balance at another speed without a propulsion model (Prestero 2001, Sec. 4
 constant thrust; npsauv.m's propeller terms vanish at the design loading).
 
 The closed loop (:func:`simulate_nonlinear`, :class:`NonlinearResult`,
-:class:`NonlinearMetrics`) lives in :mod:`auvdepth.nonlinear_loop`; its public names are
-re-exported here, so ``from auvdepth.nonlinear import simulate_nonlinear`` keeps working.
+:class:`NonlinearMetrics`) lives in :mod:`auvdepth.nonlinear_loop`, the level trim and
+the Jacobian there (:func:`find_trim`, :func:`jacobian_at_trim`) in
+:mod:`auvdepth.nonlinear_trim`; their public names are re-exported here, so
+``from auvdepth.nonlinear import simulate_nonlinear`` keeps working.
 """
 
 from __future__ import annotations
@@ -51,13 +53,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import positive
 from .errors import InputError, ModelError, VehicleFileError
 from .sampling import GRID_TOLERANCE  # noqa: F401  (defined here before the split)
-from .statespace import STATE_NAMES, LinearModel, build_linear_model, mass_matrix
+from .statespace import STATE_NAMES, build_linear_model, mass_matrix
 from .vehicle import Vehicle, load_vehicle, nonlinear_term
 
-if TYPE_CHECKING:  # re-exported lazily below (the loop module imports this one)
+if TYPE_CHECKING:  # re-exported lazily below (these modules import this one)
     from .nonlinear_loop import (
         METHODS,
         NonlinearMetrics,
@@ -65,6 +66,7 @@ if TYPE_CHECKING:  # re-exported lazily below (the loop module imports this one)
         manoeuvre_metrics,
         simulate_nonlinear,
     )
+    from .nonlinear_trim import Trim, find_trim, jacobian_at_trim
 
 __all__ = [
     "METHODS",
@@ -515,166 +517,27 @@ def dynamics(model: NonlinearModel, x: ArrayLike, delta_s: float) -> FloatArray:
     return model.derivatives(x, delta_s)
 
 
-# ------------------------------------------------------------------------- trim, Jacobian
-
-
-@dataclass(frozen=True)
-class Trim:
-    """A level-flight equilibrium: w' = q' = 0, q = 0, z' = 0.
-
-    Attributes
-    ----------
-    heave_velocity : float
-        w0 [m/s].
-    pitch : float
-        theta0 [rad].
-    stern_plane : float
-        delta_s0 [rad].
-    residual : float
-        Largest |f| at the trim [SI].
-    """
-
-    heave_velocity: float
-    pitch: float
-    stern_plane: float
-    residual: float
-
-    @property
-    def state(self) -> FloatArray:
-        """[w0, 0, theta0, 0]."""
-        return np.array([self.heave_velocity, 0.0, self.pitch, 0.0])
-
-    def to_dict(self) -> dict[str, float]:
-        """JSON-ready: SI values and the angles in degrees."""
-        return {
-            "heave_velocity": self.heave_velocity,
-            "pitch": self.pitch,
-            "pitch_deg": math.degrees(self.pitch),
-            "stern_plane": self.stern_plane,
-            "stern_plane_deg": math.degrees(self.stern_plane),
-            "residual": self.residual,
-        }
-
-
-def find_trim(model: NonlinearModel, *, stern_plane_limit: float | None = None) -> Trim:
-    """Level-flight trim of a nonlinear model at its speed.
-
-    Parameters
-    ----------
-    model : NonlinearModel
-    stern_plane_limit : float, optional
-        Largest admissible |delta_s0| [rad] (default: the vehicle's travel limit).
-
-    Returns
-    -------
-    Trim
-
-    Raises
-    ------
-    ModelError
-        If the trim equations have no solution, or the trim needs a stern-plane angle
-        beyond the limit or a pitch angle of 45 deg or more.
-
-    Examples
-    --------
-    >>> find_trim(build_nonlinear_model("dsrv")).stern_plane
-    0.0
-    """
-    from scipy.optimize import root
-
-    f = model.rhs
-    lim = model.stern_plane_limit if stern_plane_limit is None else stern_plane_limit
-    r0 = f(0.0, 0.0, 0.0, 0.0)
-    if all(v == 0.0 for v in r0):
-        return Trim(0.0, 0.0, 0.0, 0.0)
-
-    def equations(p: FloatArray) -> list[float]:
-        wd, qd, _, zd = f(float(p[0]), 0.0, float(p[1]), float(p[2]))
-        return [wd, qd, zd]
-
-    sol = root(equations, np.zeros(3), method="hybr", tol=1e-14)
-    w0, th0, d0 = (float(v) for v in sol.x)
-    res = float(np.max(np.abs(equations(sol.x))))
-    scale = max(abs(v) for v in r0)
-    where = f"vehicle {model.vehicle!r} at u0 = {model.speed:g} m/s"
-    if not math.isfinite(res) or res > 1e-9 * max(1.0, scale):  # judged by the residual
-        raise ModelError(f"{where}: no level-flight trim found ({sol.message.strip()})")
-    if abs(th0) >= math.pi / 4:
-        raise ModelError(
-            f"{where}: level flight needs a pitch angle of {math.degrees(th0):.3g} deg; "
-            "no usable trim"
-        )
-    if abs(d0) > lim * (1.0 + 1e-12):
-        raise ModelError(
-            f"{where}: level flight needs delta_s = {math.degrees(d0):.3g} deg, beyond the "
-            f"{math.degrees(lim):.3g} deg stern-plane limit; no trim exists at this speed"
-        )
-    return Trim(w0, th0, d0, res)
-
-
-def jacobian_at_trim(
-    model: NonlinearModel, trim: Trim | None = None, *, step: float = 1e-8
-) -> LinearModel:
-    """The Jacobian (A, B) of a nonlinear model at a trim, by central differences.
-
-    Parameters
-    ----------
-    model : NonlinearModel
-    trim : Trim, optional
-        Default: :func:`find_trim`.
-    step : float
-        Relative difference step h (h max(1, |x_i|)) [-]. The quadratic drag terms v|v| are
-        only once differentiable at v = 0, where central differences err by h times the
-        coefficient; hence the small default.
-
-    Returns
-    -------
-    LinearModel
-        A [SI] and B [SI per rad] for x = [w, q, theta, z], comparable with
-        :func:`auvdepth.statespace.build_linear_model` of the same vehicle and convention.
-
-    Examples
-    --------
-    >>> from auvdepth.statespace import build_linear_model
-    >>> model = build_nonlinear_model("kadam-tiwari", "paper")
-    >>> lin = build_linear_model(load_vehicle("kadam-tiwari"), "paper")
-    >>> bool(np.allclose(jacobian_at_trim(model).A, lin.A, rtol=1e-8, atol=1e-8))
-    True
-    """
-    trim = find_trim(model) if trim is None else trim
-    x0 = trim.state
-    d0 = trim.stern_plane
-    h = positive("step", step)
-    A = np.zeros((4, 4))
-    for j in range(4):
-        hj = h * max(1.0, abs(x0[j]))
-        xp, xm = x0.copy(), x0.copy()
-        xp[j] += hj
-        xm[j] -= hj
-        A[:, j] = (model.derivatives(xp, d0) - model.derivatives(xm, d0)) / (2.0 * hj)
-    hd = h * max(1.0, abs(d0))
-    B = (model.derivatives(x0, d0 + hd) - model.derivatives(x0, d0 - hd)) / (2.0 * hd)
-    return LinearModel(
-        A=A, B=B, speed=model.speed, convention=model.convention, vehicle=model.vehicle
-    )
-
-
 # ------------------------------------------------- closed loop (auvdepth.nonlinear_loop)
 
 _LOOP_NAMES = frozenset(
     {"METHODS", "NonlinearMetrics", "NonlinearResult", "manoeuvre_metrics", "simulate_nonlinear"}
 )
+_TRIM_NAMES = frozenset({"Trim", "find_trim", "jacobian_at_trim"})
 
 
 def __getattr__(name: str) -> Any:
-    # lazy re-export: auvdepth.nonlinear_loop imports this module, so importing it here at
-    # module level would make the import order matter
+    # lazy re-exports: auvdepth.nonlinear_loop and auvdepth.nonlinear_trim import this
+    # module, so importing them here at module level would make the import order matter
     if name in _LOOP_NAMES:
         from . import nonlinear_loop
 
         return getattr(nonlinear_loop, name)
+    if name in _TRIM_NAMES:
+        from . import nonlinear_trim
+
+        return getattr(nonlinear_trim, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | _LOOP_NAMES)
+    return sorted(set(globals()) | _LOOP_NAMES | _TRIM_NAMES)

@@ -24,13 +24,14 @@ from numpy.typing import ArrayLike, NDArray
 from ._validation import finite, non_negative, positive
 from .controller import ControllerGains
 from .errors import InputError, ModelError
-from .nonlinear import NonlinearModel, Rhs, build_nonlinear_model, find_trim
+from .nonlinear import NonlinearModel, Rhs, build_nonlinear_model
 from .nonlinear_results import (
     NonlinearMetrics,
     NonlinearResult,
     _metrics,
     manoeuvre_metrics,
 )
+from .nonlinear_trim import find_trim
 from .sampling import GRID_TOLERANCE
 from .simulate import _commands as _linear_commands
 from .vehicle import Vehicle

@@ -50,10 +50,10 @@ from .frequency import stability_margins
 from .ipdt import IDENTIFICATION_METHODS as IDENTIFICATION_METHODS  # re-exported
 from .ipdt import identify
 from .nonlinear import NonlinearModel, build_nonlinear_model
-from .nonlinear import find_trim as find_trim  # re-exported
-from .nonlinear import jacobian_at_trim as jacobian_at_trim  # re-exported
 from .nonlinear_loop import manoeuvre_metrics as manoeuvre_metrics  # re-exported
 from .nonlinear_loop import simulate_nonlinear
+from .nonlinear_trim import find_trim as find_trim  # re-exported
+from .nonlinear_trim import jacobian_at_trim as jacobian_at_trim  # re-exported
 from .simulate import simulate
 from .statespace import LinearModel
 from .transfer import TransferFunctionModel as TransferFunctionModel  # re-exported

@@ -21,8 +21,9 @@ from .analysis import ModelAnalysis
 from .controller import ControllerGains
 from .errors import InputError, ModelError
 from .ipdt import IDENTIFICATION_METHODS, IPDTFit
-from .nonlinear import NonlinearModel, find_trim, jacobian_at_trim
+from .nonlinear import NonlinearModel
 from .nonlinear_loop import NonlinearMetrics, NonlinearResult, manoeuvre_metrics
+from .nonlinear_trim import find_trim, jacobian_at_trim
 from .simulate import SimulationResult
 from .transfer import TransferFunctionModel
 from .tuning import RULES, rule_names
