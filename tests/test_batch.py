@@ -186,6 +186,18 @@ def test_transfer_function_plants_equal_single_runs():
     assert_matches_single_runs(res, [tf], PD_PAPER, t_end=20.0, dt=0.01)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_plants_of_more_than_4_states_equal_single_runs(backend):
+    # the depth transfer function of eq. (15) behind a first-order servo (0.1 s): 5 states,
+    # the numba kernel's general pass (fewer states ride in the 4-state one, padded)
+    num, den = [0.4147, 25.4191, 22.5863], [1, 3.7838, 54.6243, 28.8957, 0]
+    tf = TransferFunctionModel(num, list(np.convolve(den, [0.1, 1.0])))
+    assert PlantBatch.from_plants([tf]).A.shape[1] == 5
+    kw = {"t_end": 20.0, "dt": 0.01, "rate_limit": 0.3}
+    res = simulate_batch([tf, tf], PID, keep=[0, 1], backend=backend, **kw)
+    assert_matches_single_runs(res, [tf, tf], PID, **kw)
+
+
 @settings(max_examples=15, deadline=None)
 @given(
     gain=st.floats(0.2, 5.0),
@@ -224,7 +236,10 @@ def test_diverged_variants_stop_at_the_single_loop_sample_without_warnings(backe
         assert bool(res.metrics.diverged[i]) == single.diverged
         n_live = int(np.sum(np.isfinite(res.depth[i])))
         assert n_live == single.depth.size  # the batch series stop where simulate's do
-        np.testing.assert_array_equal(res.depth[i, :n_live], single.depth)
+        if backend == "numpy":  # the same operations as simulate's loop, in its order
+            np.testing.assert_array_equal(res.depth[i, :n_live], single.depth)
+        else:  # the 4-state SIMD pass (these plants padded) fuses multiply-adds
+            np.testing.assert_allclose(res.depth[i, :n_live], single.depth, rtol=RTOL, atol=RTOL)
         if single.diverged:
             # simulate: "exceeded ... at t = (last sample + 1) dt"
             assert res.metrics.divergence_time[i] == pytest.approx(single.time[-1] + 0.01)

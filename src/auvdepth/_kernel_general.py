@@ -69,7 +69,8 @@ def _numba_block_kernel(
     env_min: Any,
     env_max: Any,
 ) -> None:  # pragma: no cover - compiled by numba; tested through simulate_batch
-    """Plants of any state size (4-state ones use :func:`_make_kernel4`): lanes lane_lo ..
+    """Plants of any state size (those of 4 or fewer use :func:`_make_kernel4`, padded by
+    ``batch._padded_plants``): lanes lane_lo ..
     lane_hi - 1, in blocks, each sample a sequence of short passes over the lanes of a
     block (each a vectorised loop). Rare events (a lane leaving the divergence bound, a
     first 10 % / 90 % crossing) are found by an integer reduction and handled in a scalar

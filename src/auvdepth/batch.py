@@ -343,6 +343,28 @@ class BatchResult:
 
 # --------------------------------------------------------------------------- entry
 
+#: Plants with fewer states run in the compiled 4-state SIMD pass, padded.
+_SIMD_STATES = 4
+
+
+def _padded_plants(A: FloatArray, B: FloatArray, n: int) -> tuple[FloatArray, FloatArray]:
+    """A (N, m, m), B (N, m) as plants of ``n`` >= m states, C-contiguous: the extra states
+    have no dynamics and no input (zero rows and columns), so they stay exactly 0 and add
+    exact zeros to every sum (their ZOH is the identity with zero gamma).
+
+    The numba kernel's 4-state pass keeps a group's whole state in registers; the pass for
+    other sizes streams it through memory (an IPDT variant with its delay runs ~2.5x faster
+    padded than in that pass).
+    """
+    m = A.shape[1]
+    if m == n:
+        return np.ascontiguousarray(A), np.ascontiguousarray(B)
+    A_n = np.zeros((A.shape[0], n, n))
+    A_n[:, :m, :m] = A
+    B_n = np.zeros((B.shape[0], n))
+    B_n[:, :m] = B
+    return A_n, B_n
+
 
 def simulate_batch(
     plants: PlantBatch | Sequence[Plant],
@@ -477,6 +499,7 @@ extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, diverg
         g0 = np.ascontiguousarray(disc.gamma0.T)
         g1 = np.ascontiguousarray(disc.gamma1.T)
     else:  # discretised by the kernel threads (_run_numba)
+        n = max(n, _SIMD_STATES)  # smaller plants padded (_padded_plants)
         phi = np.empty((n, n, N))
         g0 = np.empty((n, N))
         g1 = np.empty((n, N))
@@ -490,7 +513,7 @@ extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, diverg
         kern.run_numpy(*args, metrics, depth, stern, env_min, env_max)
     else:
         h_early = frac * setup.dt  # 0 without a split sample
-        zoh = (np.ascontiguousarray(batch.A), np.ascontiguousarray(batch.B), h_late, h_early)
+        zoh = (*_padded_plants(batch.A, batch.B, n), h_late, h_early)
         _run_numba(args, zoh, N, int(threads), metrics, depth, stern, env_min, env_max)
     with np.errstate(invalid="ignore"):
         env_min[~np.isfinite(env_min)] = np.nan
