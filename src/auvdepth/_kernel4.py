@@ -208,9 +208,10 @@ def _make_group4(
         actuator, integral, streaming metrics, progress towards the final command and
         x_{k+1}; their end state written back to ``S`` for ``_finish_block``.
 
-        ``ring`` (L * BLOCK, row-major (L, BLOCK)) holds the applied angles of the last
-        L samples, ``off0[j]`` = L - n_j for the whole-sample delay n_j of lane j, and
-        ``gather`` is scratch for 2 W doubles (not used when ``plain``), ``ks`` holds
+        ``ring`` (2 L BLOCK, row-major (2 L, BLOCK)) holds the applied angles of the last
+        L samples, each in rows r and r + L (so that row slot + L - n_j is one without a
+        wrap), ``off0[j]`` = L - n_j for the whole-sample delay n_j < L of lane j, and
+        ``gather`` is scratch for W doubles (not used when ``plain``), ``ks`` holds
         0.0, 1.0, .., K - 1 (the sample numbers as doubles, loaded, not counted). When
         ``has_kept``, ``series`` (2 K W, all NaN on entry) receives y_k and a_k of the
         group's live lanes (rows k and K + k of W each). ``env_lo``, ``env_hi`` (K W) hold
@@ -219,7 +220,8 @@ def _make_group4(
         """
         B = BLOCK
         K = ref.shape[0]
-        L = ring.shape[0] // B
+        L = ring.shape[0] // (2 * B)
+        w0_prev = vsplat(0.0)  # a before t_0
         dt = cf[0]
         kp = cf[1]
         ki_dt = cf[2]
@@ -296,7 +298,6 @@ def _make_group4(
             else:
                 w = u
             a = vfma(beta, vsub(w, ap), ap) if lagged else w
-            a_prev = ap
             ap = a
             if aw == 1:  # back-calculation
                 ig = vadd(ig, vfma(aw_gain, vsub(w, u), vmul(ki_dt, e)))
@@ -328,20 +329,18 @@ def _make_group4(
             vstore_where(S, _ESLAST * B + o, es, outside)
             vstore_where(S, _LOUT * B + o, kf, outside)
             # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1} (zero before t_0:
-            # the ring's slots not yet written)
+            # the ring's slots not yet written); a_{k-n-1} is the last sample's a_{k-n}
             if plain:
                 w0 = a
                 w1 = a
             else:
-                for j in range(W):
-                    i0 = slot + off0[o + j]
-                    i0 = i0 - L if i0 >= L else i0
-                    i1 = i0 - 1 if i0 > 0 else L - 1
-                    gather[j] = ring[i0 * B + o + j]
-                    gather[W + j] = ring[i1 * B + o + j]
+                w1 = w0_prev
+                for j in range(W):  # a_{k-n_j}: row slot + L - n_j of the mirrored ring
+                    gather[j] = ring[(slot + off0[o + j]) * B + o + j]
                 w0 = vsel(ndz, a, vload(gather, 0))
-                w1 = vsel(ndz, a_prev, vload(gather, W))
+                w0_prev = w0
                 vstore(ring, slot * B + o, a)
+                vstore(ring, (slot + L) * B + o, a)
                 slot = slot + 1 if slot + 1 < L else 0
             (
                 p00,
@@ -462,7 +461,7 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool, bool, bool, b
         K = ref.shape[0]
         dt = cf[0]
         k0 = ci[3]
-        gather = np.zeros(2 * W)
+        gather = np.zeros(W)
         off0 = np.zeros(B, dtype=np.int64)
         n_kept = 0
         for j in range(lane_lo, lane_hi):
@@ -484,7 +483,7 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool, bool, bool, b
                 for q in range(4):
                     for j in range(m):
                         S[(_PH + 4 * i + q) * B + j] = phi[i, q, b0 + j]
-            flat = ring.reshape(L * B)
+            flat = np.zeros(2 * L * B)  # the mirrored ring of group4 (not _new_block's)
             for o in range(0, m, W):
                 has_kept = False
                 for c in range(kept.shape[0]):
