@@ -21,6 +21,7 @@ from ._kernel_block import (  # work-array rows; helpers (rebound to compiled on
     _ALIVE,
     _AP,
     _DER,
+    _DIVT,
     _EH,
     _EL,
     _EMAX,
@@ -213,8 +214,9 @@ def _make_group4(
         wrap), ``off0[j]`` = L - n_j for the whole-sample delay n_j < L of lane j, and
         ``gather`` is scratch for W doubles (not used when ``plain``), ``ks`` holds
         0.0, 1.0, .., K - 1 (the sample numbers as doubles, loaded, not counted). When
-        ``has_kept``, ``series`` (2 K W, all NaN on entry) receives y_k and a_k of the
-        group's live lanes (rows k and K + k of W each). ``env_lo``, ``env_hi`` (K W) hold
+        ``has_kept``, ``series`` (2 K W) receives y_k and a_k of the group's lanes (rows
+        k and K + k of W each; a diverged lane's samples from its divergence on are not
+        read). ``env_lo``, ``env_hi`` (K W) hold
         per sample the running min / max of y_k of each lane position over the live
         lanes of the groups run so far (``_simd.envelope_update``).
         """
@@ -269,8 +271,8 @@ def _make_group4(
                 _start_progress(S, final, sband, o, o + W)
                 sg, ny0s, thn, el, eh, emax = _progress_state(S, o)
                 prev_out = veq(vload(S, _LOUT * B + o), vsplat(k - 1.0))
-            if has_kept:  # y_k of the live lanes (the series start all NaN)
-                vstore_where(series, k * W, y, alive)
+            if has_kept:  # y_k (read back up to each lane's divergence)
+                vstore(series, k * W, y)
             envelope_update(env_lo, env_hi, k * W, y, alive)  # of the live lanes
             # controller and actuator (as sampling._run_loop)
             e = vsub(ref[k], y)
@@ -390,8 +392,8 @@ def _make_group4(
                 y = v2
             else:
                 y = v3
-            if has_kept:  # a_k of the live lanes
-                vstore_where(series, (K + k) * W, a, alive)
+            if has_kept:  # a_k
+                vstore(series, (K + k) * W, a)
             bad = vnlt(nr, bound2)
             if many(mor(crossed, bad)):  # rare (one test for both events)
                 if many(crossed):  # a lane first reached 10 % or 90 %
@@ -421,6 +423,41 @@ def _make_group4(
         vstore(S, _EMAX * B + o, emax)
 
     return group4
+
+
+def _copy_kept(
+    S: Any,
+    series: Any,
+    kept: Any,
+    keep_rows: Any,
+    o: int,
+    K: int,
+    dt: float,
+    depth_keep: Any,
+    stern_keep: Any,
+) -> None:  # pragma: no cover - numba
+    """The kept lanes of the group at ``o`` from ``series`` into their rows of the kept
+    series, up to the sample at which each diverged (divergence at t = (k + 1) dt ends a
+    lane's series after sample k, as ``_record_kept``; the rest stay NaN). In one pass
+    over the samples (a pass per lane would read all of ``series`` for each)."""
+    B = BLOCK
+    lanes = np.empty(W, dtype=np.int64)
+    rows = np.empty(W, dtype=np.int64)
+    ends = np.empty(W, dtype=np.int64)
+    n = 0
+    for c in range(kept.shape[0]):
+        j = kept[c] - o
+        if 0 <= j < W:
+            t = S[_DIVT * B + kept[c]]
+            lanes[n] = j
+            rows[n] = keep_rows[c]
+            ends[n] = K if np.isnan(t) else min(K, round(t / dt))
+            n += 1
+    for k in range(K):
+        for i in range(n):
+            if k < ends[i]:
+                depth_keep[rows[i], k] = series[k * W + lanes[i]]
+                stern_keep[rows[i], k] = series[(K + k) * W + lanes[i]]
 
 
 def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool, bool, bool, bool, bool]) -> Any:
@@ -488,8 +525,6 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool, bool, bool, b
                 has_kept = False
                 for c in range(kept.shape[0]):
                     has_kept = has_kept or o <= kept[c] < o + W
-                if has_kept:
-                    series[:] = np.nan
                 _GROUP4(
                     S,
                     o,
@@ -506,12 +541,8 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool, bool, bool, b
                     env_lo,
                     env_hi,
                 )
-                for c in range(kept.shape[0]):  # the kept lanes' series, if in this group
-                    j = kept[c] - o
-                    if 0 <= j < W:
-                        for k in range(K):
-                            depth_keep[keep_rows[c], k] = series[k * W + j]
-                            stern_keep[keep_rows[c], k] = series[(K + k) * W + j]
+                if has_kept:
+                    _copy_kept(S, series, kept, keep_rows, o, K, dt, depth_keep, stern_keep)
             _finish_block(S, metrics, b0, m, K, k0, dt, cf[11], ci[4] != 0, cf[12])
 
     return kernel4

@@ -292,7 +292,7 @@ def _bind_helpers() -> None:
     )
     from . import _kernel4
 
-    for name in ("_plant", "_lane_state", "_next_threshold", "_progress_state"):
+    for name in ("_plant", "_lane_state", "_next_threshold", "_progress_state", "_copy_kept"):
         _rebind(name, _jit(numba)(PYTHON_FUNCTIONS.get(name, getattr(_kernel4, name))))
 
 
