@@ -353,7 +353,7 @@ def _padded_plants(A: FloatArray, B: FloatArray, n: int) -> tuple[FloatArray, Fl
     exact zeros to every sum (their ZOH is the identity with zero gamma).
 
     The numba kernel's 4-state pass keeps a group's whole state in registers; the pass for
-    other sizes streams it through memory (an IPDT variant with its delay runs ~2.5x faster
+    other sizes streams it through memory (IPDT variants with their delays run ~4x faster
     padded than in that pass).
     """
     m = A.shape[1]
