@@ -19,7 +19,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     backend = default_backend() if args.backend == "auto" else args.backend
     if backend == "numpy" and args.samples >= 10_000 and args.backend == "auto":
         sys.stderr.write(
-            "note: numba is not installed; the numpy kernel is about 30x slower "
+            "note: numba is not installed; the numpy kernel is about 100x slower "
             "(pip install 'auvdepth[fast]')\n"
         )
     result = run_robustness(
