@@ -508,8 +508,8 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool, bool, bool, b
         ks = np.arange(K).astype(np.float64)
         for b0 in range(lane_lo, lane_hi, BLOCK):
             m = min(BLOCK, lane_hi - b0)
-            S, ndl, ring, kept, keep_rows = _new_block(b0, m, nd, keep_slot)
-            L = ring.shape[0]
+            S, ndl, ring, kept, keep_rows = _new_block(b0, m, nd, keep_slot, 2)
+            L = ring.shape[0] // 2  # mirrored: rows r and r + L (see group4)
             if not plain:  # ring positions of the delayed inputs (see group4)
                 for j in range(B):
                     off0[j] = L - ndl[j]
@@ -520,7 +520,7 @@ def _make_kernel4(variant: tuple[bool, bool, int, bool, int, bool, bool, bool, b
                 for q in range(4):
                     for j in range(m):
                         S[(_PH + 4 * i + q) * B + j] = phi[i, q, b0 + j]
-            flat = np.zeros(2 * L * B)  # the mirrored ring of group4 (not _new_block's)
+            flat = ring.reshape(2 * L * B)
             for o in range(0, m, W):
                 has_kept = False
                 for c in range(kept.shape[0]):

@@ -81,11 +81,12 @@ _NS = 66
 
 
 def _new_block(
-    b0: int, m: int, nd: Any, keep_slot: Any
+    b0: int, m: int, nd: Any, keep_slot: Any, copies: int = 1
 ) -> tuple[Any, Any, Any, Any, Any]:  # pragma: no cover - numba
     """The work array of the block of lanes b0 .. b0 + m - 1 (rows initialised; padding
-    lanes dead), its lanes' whole-sample delays, a zero delay ring, and its kept lanes
-    with their rows in the kept series."""
+    lanes dead), its lanes' whole-sample delays, a zero delay ring of L rows (``copies``
+    times: the 4-state pass mirrors it), and its kept lanes with their rows in the kept
+    series."""
     B = BLOCK
     S = np.zeros(_NS * B)
     for j in range(B):
@@ -112,7 +113,7 @@ def _new_block(
             kept[c] = j
             keep_rows[c] = keep_slot[b0 + j]
             c += 1
-    return S, ndl, np.zeros((L, B)), kept, keep_rows
+    return S, ndl, np.zeros((copies * L, B)), kept, keep_rows
 
 
 def _record_kept(
