@@ -494,3 +494,63 @@ def test_permanent_saturation_reported_without_observer(capsys):
         for m in messages("constant:40")
     )
     assert not any(m.startswith("permanent saturation") for m in messages("constant:20"))
+
+
+def test_an_output_that_is_a_device_fifo_or_folder_is_refused_and_left_as_it_was(capsys, tmp_path):
+    # An atomic rename over a device node replaces the node with a regular file (run as
+    # root, `--csv /dev/null` would replace the system's /dev/null): such outputs are refused
+    # before anything is computed, and nothing is written beside them.
+    import os
+    import stat
+
+    fifo_csv, fifo_png, folder = tmp_path / "p.csv", tmp_path / "p.png", tmp_path / "d.png"
+    os.mkfifo(fifo_csv)
+    os.mkfifo(fifo_png)
+    folder.mkdir()
+    cases = [("--csv", "/dev/null"), ("--csv", str(fifo_csv)), ("--csv", str(tmp_path))]
+    cases += [("--csv", "."), ("--plot", str(fifo_png)), ("--plot", str(folder))]
+    for flag, target in cases:
+        code = main(["simulate", "--kp", "0.2", "--kd", "0.3", "--t-end", "1", flag, target])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1, (target, err)
+        assert "give the path of a regular file" in err, (target, err)
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    assert stat.S_ISFIFO(os.stat(fifo_csv).st_mode) and stat.S_ISFIFO(os.stat(fifo_png).st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.png", "p.csv", "p.png"]
+    assert list(folder.iterdir()) == []
+
+
+def test_a_symlinked_output_is_written_through_and_the_link_kept(capsys, tmp_path):
+    real = tmp_path / "real.csv"
+    real.write_text("old\n")
+    link = tmp_path / "link.csv"
+    link.symlink_to(real)
+    assert main(["simulate", "--kp", "0.2", "--t-end", "1", "--csv", str(link)]) == 0
+    capsys.readouterr()
+    assert link.is_symlink() and real.read_text().startswith("time,reference,depth,")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.csv", "real.csv"]
+
+
+def test_an_empty_output_name_is_refused(capsys):
+    assert main(["simulate", "--kp", "0.2", "--t-end", "1", "--csv", ""]) == 2
+    assert "empty" in capsys.readouterr().err
+
+
+def test_a_full_disk_while_writing_gives_one_line_and_no_temporary_file(
+    capsys, tmp_path, monkeypatch
+):
+    import errno
+
+    from auvdepth.simulate import SimulationResult
+
+    def full(self, path):
+        with open(path, "w") as f:
+            f.write("t_s")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(SimulationResult, "write_csv", full)
+    out = tmp_path / "run.csv"
+    assert main(["simulate", "--kp", "0.2", "--t-end", "1", "--csv", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "No space left on device" in err
+    assert list(tmp_path.iterdir()) == []

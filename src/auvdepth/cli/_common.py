@@ -7,6 +7,7 @@ import argparse
 import itertools
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 
@@ -207,39 +208,66 @@ def _gains_from_args(args: argparse.Namespace) -> tuple[Any, list[str]]:
     )
 
 
-def _atomic_write(path: str, write: Callable[[str], None]) -> None:
-    """Write a file through a temporary name in the same folder, then rename it."""
+def _output_file(path: str) -> Path:
+    """The regular file an output path names, checked before anything is computed.
+
+    A symlink is written through: the file it points to is replaced, the link stays. A path
+    that names a directory, a device, a FIFO or a socket is refused, so the atomic rename
+    only ever swaps a regular file (renaming over ``/dev/null`` would replace the node).
+    """
     import os
-    import tempfile
-    from pathlib import Path
+    import stat
 
     from ..errors import OutputError
 
-    target = Path(path)
+    if not path:
+        raise OutputError("an output file name is empty; give a file path such as run.csv")
+    target = Path(os.path.realpath(path))
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.resolve().parent)
+        mode = target.stat().st_mode
+    except FileNotFoundError:
+        mode = None
+    except OSError as exc:
+        raise OutputError(f"cannot write {path!r}: {exc.strerror or exc}") from None
+    if mode is not None and not stat.S_ISREG(mode):
+        kind = (
+            "a directory" if stat.S_ISDIR(mode) else "not a regular file (device, FIFO or socket)"
+        )
+        raise OutputError(f"cannot write {path!r}: it is {kind}; give the path of a regular file")
+    parent = target.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise OutputError(
+            f"cannot write {path!r}: folder {str(parent)!r} does not exist or is not writable"
+        )
+    return target
+
+
+def _atomic_write(path: str, write: Callable[[str], None]) -> None:
+    """Write a regular file through a temporary name in its folder, then rename it over it."""
+    import os
+    import tempfile
+
+    from ..errors import OutputError
+
+    target = _output_file(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
         os.close(fd)
     except OSError as exc:
         raise OutputError(f"cannot write {path!r}: {exc.strerror or exc}") from None
     try:
         write(tmp)
         os.replace(tmp, target)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise OutputError(f"cannot write {path!r}: {exc.strerror or exc}") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
 
 
 def _check_writable(path: str) -> None:
-    import os
-    from pathlib import Path
-
-    from ..errors import OutputError
-
-    parent = Path(path).resolve().parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK):
-        raise OutputError(
-            f"cannot write {path!r}: folder {str(parent)!r} does not exist or is not writable"
-        )
+    _output_file(path)
 
 
 def _fig_format(path: str) -> str:

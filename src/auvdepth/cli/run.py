@@ -37,12 +37,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     from ..simulate import simulate
 
-    for path in (args.plot, args.plot_states):
-        if path:
-            _fig_format(path)
     for path in (args.csv, args.plot, args.plot_states):
-        if path:
+        if path is not None:
             _check_writable(path)
+    for path in (args.plot, args.plot_states):
+        if path is not None:
+            _fig_format(path)
     plant, kind = _plant_from_args(args)
     gains, notes = _gains_from_args(args)
     reference: Any = args.step if args.commands is None else parse_commands(args.commands)
@@ -106,9 +106,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         disturbance=disturbance,
         prefilter_time=args.prefilter_time,
     )
-    if args.csv:
+    if args.csv is not None:
         _atomic_write(args.csv, result.write_csv)
-    if args.plot:
+    if args.plot is not None:
         from ..plotting import figure_states, figure_step
 
         fig = figure_step({"depth": result}, "auvdepth simulate")
