@@ -12,12 +12,15 @@ error [m] to a stern-plane angle [rad].
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._validation import finite, non_negative
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["ControllerGains"]
 
@@ -86,6 +89,36 @@ class ControllerGains:
         num = np.trim_zeros(num, "f") if np.any(num) else np.array([0.0])
         den = np.trim_zeros(den, "f")
         return num.astype(float), den.astype(float)
+
+    def to_control(self) -> control.TransferFunction:
+        """C(s) = Kp + Ki/s + Kd s/(Tf s + 1) as a python-control ``TransferFunction``.
+
+        Returns
+        -------
+        control.TransferFunction
+            C(s) [rad/m], the coefficients of :meth:`transfer_function_coefficients`.
+
+        Notes
+        -----
+        With an ideal derivative (``derivative_filter_time = 0`` and ``kd != 0``) C(s) is
+        improper (numerator degree one above the denominator's). python-control builds
+        such a transfer function, and its products with a strictly proper plant, their
+        margins (``control.stability_margins``) and feedback loops are proper and work;
+        converting C(s) itself to a state-space system (``control.ss``) or simulating it
+        alone raises. Give ``derivative_filter_time > 0`` for a proper controller.
+
+        Examples
+        --------
+        >>> c = ControllerGains(kp=0.2236, kd=0.3401).to_control()
+        >>> c.num[0][0].tolist(), c.den[0][0].tolist()
+        ([0.3401, 0.2236], [1.0])
+        >>> ControllerGains(kp=1.0, kd=0.5, derivative_filter_time=0.1).to_control().den[0][0]
+        array([0.1, 1. ])
+        """
+        import control
+
+        num, den = self.transfer_function_coefficients()
+        return control.tf(num, den)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary of the gains."""

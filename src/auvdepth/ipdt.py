@@ -8,14 +8,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._validation import non_negative, positive
 from .errors import InputError, ModelError
-from .transfer import TransferFunctionModel, split_integrator, step_response
+from .transfer import TransferFunctionModel, pade_delay, split_integrator, step_response
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = [
     "IDENTIFICATION_METHODS",
@@ -71,6 +74,38 @@ class IPDTModel:
         """Open-loop unit-step response K max(t - d, 0) [m per rad] at times ``t`` [s]."""
         tt = np.asarray(t, dtype=float)
         return self.gain * np.maximum(tt - self.dead_time, 0.0)
+
+    def to_control(self, pade_order: int | None = None) -> control.TransferFunction:
+        """The integrator K/s as a python-control ``TransferFunction``.
+
+        Parameters
+        ----------
+        pade_order : int, optional
+            If given, the result is multiplied by python-control's Padé approximation of
+            e^{-d s} of this order (:func:`auvdepth.transfer.pade_delay`).
+
+        Returns
+        -------
+        control.TransferFunction
+            K/s [m/(s rad)]. Without ``pade_order`` the dead time is not in it:
+            python-control has no exact continuous-time delay, so it stays explicit as
+            :attr:`dead_time` [s] (convert back with
+            ``auvdepth.interop.from_control(sys, dead_time=model.dead_time)``, which gives
+            the equivalent :class:`~auvdepth.transfer.TransferFunctionModel`).
+
+        Examples
+        --------
+        >>> p = IPDTModel(gain=1.47, dead_time=0.5)
+        >>> sys = p.to_control()
+        >>> sys.num[0][0].tolist(), sys.den[0][0].tolist(), p.dead_time
+        ([1.47], [1.0, 0.0], 0.5)
+        """
+        import control
+
+        rational = control.tf([self.gain], [1.0, 0.0])
+        if pade_order is None:
+            return rational
+        return rational * pade_delay(self.dead_time, pade_order)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary: ``gain``, ``dead_time``, ``label``."""

@@ -34,13 +34,16 @@ turned into a model in more than one way. The ``convention`` option makes that e
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InputError, ModelError
 from .vehicle import Vehicle
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["CONVENTIONS", "STATE_NAMES", "LinearModel", "build_linear_model", "mass_matrix"]
 
@@ -106,6 +109,50 @@ class LinearModel:
     def poles(self) -> NDArray[np.complex128]:
         """Eigenvalues of A [1/s]."""
         return np.linalg.eigvals(self.A).astype(complex)
+
+    def to_control(self, output: str = "z") -> control.StateSpace:
+        """The model as a python-control ``StateSpace`` with one output.
+
+        Parameters
+        ----------
+        output : str
+            The state measured, one of :attr:`state_names` (default the depth ``'z'``).
+
+        Returns
+        -------
+        control.StateSpace
+            x' = A x + B delta_s, y = x[output], D = 0; states named after
+            :attr:`state_names`, input ``'delta_s'`` [rad], output ``output``.
+
+        Raises
+        ------
+        InputError
+            ``output`` is not a state name.
+
+        Examples
+        --------
+        >>> from auvdepth.vehicle import load_vehicle
+        >>> sys = build_linear_model(load_vehicle("kadam-tiwari"), "paper").to_control()
+        >>> sys.nstates, sys.input_labels, sys.output_labels
+        (4, ['delta_s'], ['z'])
+        """
+        import control
+
+        if output not in self.state_names:
+            raise InputError(
+                f"output must be one of the states {', '.join(self.state_names)}, got {output!r}"
+            )
+        C = np.zeros((1, self.A.shape[0]))
+        C[0, self.state_names.index(output)] = 1.0
+        return control.ss(
+            self.A,
+            self.B.reshape(-1, 1),
+            C,
+            np.zeros((1, 1)),
+            inputs=["delta_s"],
+            outputs=[output],
+            states=list(self.state_names),
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary with ``A``, ``B``, ``speed``, ``convention``, ``vehicle``."""

@@ -12,16 +12,20 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._validation import non_negative
-from .errors import ModelError
+from .errors import InputError, ModelError
 
 if TYPE_CHECKING:
+    import control
+
     from .statespace import LinearModel
 
 __all__ = [
     "IntegratorSplit",
     "TransferFunctionModel",
     "depth_transfer_function",
+    "pade_delay",
     "split_integrator",
+    "state_space_coefficients",
     "step_response",
 ]
 
@@ -82,6 +86,39 @@ class TransferFunctionModel:
             g = np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-s * self.input_delay)
         return complex(g) if g.ndim == 0 else g
 
+    def to_control(self, pade_order: int | None = None) -> control.TransferFunction:
+        """The rational part N(s)/D(s) as a python-control ``TransferFunction``.
+
+        Parameters
+        ----------
+        pade_order : int, optional
+            If given, the result is multiplied by python-control's Padé approximation of
+            e^{-input_delay s} of this order (:func:`pade_delay`).
+
+        Returns
+        -------
+        control.TransferFunction
+            N(s)/D(s) [output unit per input unit]. Without ``pade_order`` the delay is not
+            in it: python-control has no exact continuous-time delay, so the dead time stays
+            explicit as :attr:`input_delay` [s] (convert back with
+            ``auvdepth.interop.from_control(sys, dead_time=model.input_delay)``).
+
+        Examples
+        --------
+        >>> g = TransferFunctionModel([2.0], [1.0, 1.0], input_delay=0.5)
+        >>> sys = g.to_control()
+        >>> complex(sys(0.0)), g.input_delay
+        ((2+0j), 0.5)
+        >>> g.to_control(pade_order=3).poles().size
+        4
+        """
+        import control
+
+        rational = control.tf(self.num, self.den)
+        if pade_order is None:
+            return rational
+        return rational * pade_delay(self.input_delay, pade_order)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary (coefficients in descending powers of s)."""
         return {
@@ -99,6 +136,101 @@ def _trim(c: NDArray[np.float64], rtol: float = 1e-10) -> NDArray[np.float64]:
     return c[nz[0] :] if nz.size else np.array([0.0])
 
 
+def pade_delay(delay: float, order: int) -> control.TransferFunction:
+    """python-control's Padé approximation of e^{-delay s}, as a ``TransferFunction``.
+
+    Parameters
+    ----------
+    delay : float
+        Delay [s], >= 0 (0 gives the unit transfer function).
+    order : int
+        Order of the approximation, >= 1 (numerator and denominator degree).
+
+    Returns
+    -------
+    control.TransferFunction
+        The all-pass [order/order] Padé approximant ``control.pade(delay, order)`` [-].
+
+    Raises
+    ------
+    InputError
+        ``order`` is not an integer >= 1.
+
+    Notes
+    -----
+    auvdepth's own analysis keeps the delay exact; this is for handing a model to
+    python-control functions that need a rational system. The coefficients are those of
+    ``control.pade`` (Golub & Van Loan, *Matrix Computations*, 3rd ed., algorithm 11.3.1;
+    Vajta, "Some remarks on Padé-approximations", 3rd TEMPUS-INTCOM Symposium).
+
+    Examples
+    --------
+    >>> d = pade_delay(0.5, 2)
+    >>> round(abs(complex(d(2j))), 12)
+    1.0
+    """
+    import control
+
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
+        raise InputError(
+            f"pade_order must be an integer >= 1 (or None to leave the delay out), got {order!r}"
+        )
+    num, den = control.pade(non_negative("delay", delay), int(order))
+    return control.tf(num, den)
+
+
+def state_space_coefficients(
+    A: ArrayLike, B: ArrayLike, C: ArrayLike, D: float = 0.0
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Numerator and denominator of the SISO transfer function C (sI - A)^{-1} B + D.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix.
+    B : array_like, shape (n,) or (n, 1)
+        Input vector.
+    C : array_like, shape (n,) or (1, n)
+        Output vector.
+    D : float
+        Direct feedthrough.
+
+    Returns
+    -------
+    num, den : ndarray
+        Descending powers of s. ``den`` = det(sI - A) (monic, degree n);
+        ``num`` = det(sI - A + B C) - det(sI - A) + D det(sI - A). Coefficients below 1e-10
+        of the largest of each polynomial are round-off and set to zero.
+
+    Notes
+    -----
+    The matrix determinant lemma, det(sI - A + B C) = det(sI - A) (1 + C (sI - A)^{-1} B),
+    gives the numerator without inverting sI - A; with D = 0 its s^n coefficient is exactly
+    zero (both determinants are monic).
+
+    Examples
+    --------
+    >>> num, den = state_space_coefficients([[0.0, 1.0], [0.0, -2.0]], [0.0, 3.0], [1.0, 0.0])
+    >>> num.round(12).tolist(), den.tolist()
+    ([3.0], [1.0, 2.0, 0.0])
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.asarray(B, dtype=float).reshape(-1)
+    C = np.asarray(C, dtype=float).reshape(-1)
+    n = B.size
+    if A.size == 0 and n == 0:
+        return np.array([float(D)]), np.array([1.0])
+    if A.shape != (n, n) or C.shape != (n,):
+        raise ModelError(
+            f"state-space shapes do not match a SISO system: A {A.shape}, B {B.size}, C {C.size}"
+        )
+    den = np.real(np.poly(A))
+    num = np.real(np.poly(A - np.outer(B, C))) - den
+    if D != 0.0:
+        num = num + float(D) * den
+    return _trim(num), _trim(den)
+
+
 def depth_transfer_function(model: LinearModel, input_delay: float = 0.0) -> TransferFunctionModel:
     """Depth transfer function Z(s)/Delta_s(s) of a linear model (Kadam & Tiwari eq. (15)).
 
@@ -113,8 +245,8 @@ def depth_transfer_function(model: LinearModel, input_delay: float = 0.0) -> Tra
     -------
     TransferFunctionModel
         Monic denominator det(sI - A); numerator det(sI - A + B c^T) - det(sI - A)
-        with c selecting z (D = 0). Coefficients below 1e-10 of the largest are round-off
-        and set to zero.
+        with c selecting z (D = 0), by :func:`state_space_coefficients`. Coefficients below
+        1e-10 of the largest are round-off and set to zero.
 
     Examples
     --------
@@ -125,13 +257,9 @@ def depth_transfer_function(model: LinearModel, input_delay: float = 0.0) -> Tra
     [0.4147, 25.4202, 22.5864]
     """
     A = np.asarray(model.A, dtype=float)
-    B = np.asarray(model.B, dtype=float)
     c = np.zeros(A.shape[0])
     c[model.depth_index] = 1.0
-    den = np.real(np.poly(A))
-    num = np.real(np.poly(A - np.outer(B, c))) - den
-    den_t = _trim(den)
-    num_t = _trim(num)
+    num_t, den_t = state_space_coefficients(A, model.B, c)
     return TransferFunctionModel(
         num=num_t,
         den=den_t,
