@@ -215,9 +215,18 @@ def _general(loop: _Loop) -> Margins:
     pcs = _phase_crossovers(loop, w[:n_res], lr[:n_res])[:_MAX_PHASE_CROSSOVERS]
     pc_w = [x for x, _ in pcs]
     pc_mag = [abs(loop.r1(x)) for x in pc_w]
-    gms = [1.0 / m if m > 0.0 else math.inf for m in pc_mag]
-    gm, wpc, gm_msgs = _select_gain_margin(gms, pc_w, loop)
+    # python-control's convention: w = 0 is a phase crossover where L(0) is finite and
+    # negative (L(j0) is real, on the negative real axis; the delay does not change it)
+    l0 = loop.low_frequency_coefficient() if loop.n0 == 0 else math.nan
+    zero_w, zero_mag = ([0.0], [-l0]) if l0 < 0.0 else ([], [])
+    gms = [1.0 / m if m > 0.0 else math.inf for m in zero_mag + pc_mag]
+    gm, wpc, gm_msgs = _select_gain_margin(gms, zero_w + pc_w, loop)
     msgs += gm_msgs
+    if zero_w and wpc == 0.0:
+        msgs.append(
+            f"gain margin {gm:.6g} = 1/|L(0)| at w = 0, where L(0) = {l0:.6g} is on the "
+            "negative real axis (python-control's convention)"
+        )
     if loop.delay > 0.0 and pc_w:
         last = pc_w[-1] if len(pc_w) >= _MAX_PHASE_CROSSOVERS else w_hi
         msgs.append(_listing_message(pc_w, w_hi, abs(loop.r1(last))))
@@ -254,7 +263,7 @@ def _general(loop: _Loop) -> Margins:
             )
         elif unstable < 0:
             msgs.append("Nyquist count inconsistent (numerical); verdict: not stable")
-    marginal = any(abs(m - 1.0) <= _MARGINAL for m in pc_mag)
+    marginal = any(abs(m - 1.0) <= _MARGINAL for m in zero_mag + pc_mag)
     if marginal:
         msgs.append("|L| = 1 at a phase crossover: closed-loop roots on the imaginary axis")
     stable = (
@@ -302,6 +311,12 @@ def _general(loop: _Loop) -> Margins:
     ms_inf = 1.0 / dist_inf if dist_inf > 0.0 else math.inf
     if ms_inf > ms:
         ms, wms = ms_inf, math.inf
+    # ... and at w = 0 where L(0) is finite (a zero at the origin: L(0) = 0)
+    if loop.n0 <= 0:
+        dist_0 = abs(1.0 + (l0 if loop.n0 == 0 else 0.0))
+        ms_0 = 1.0 / dist_0 if dist_0 > 0.0 else math.inf
+        if ms_0 > ms:
+            ms, wms = ms_0, 0.0
     if not stable:
         msgs.append("Ms of an unstable loop is not a robustness measure")
     return Margins(
@@ -315,7 +330,7 @@ def _general(loop: _Loop) -> Margins:
         stable=stable,
         neutral=neutral,
         high_frequency_gain=h,
-        all_phase_crossovers=tuple(pc_w),
+        all_phase_crossovers=tuple(zero_w + pc_w),
         all_gain_crossovers=tuple(gcs),
         unstable_closed_loop_poles=unstable,
         messages=tuple(msgs),

@@ -8,7 +8,7 @@ and explanations here are shared by both margin paths (the IPDT closed forms in
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 #: relative tolerance below which |L| = 1 at a phase crossover counts as marginal
@@ -17,7 +17,7 @@ _MARGINAL = 1e-10
 _MAX_PHASE_CROSSOVERS = 100
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Margins:
     """Stability margins of a loop with an exact delay.
 
@@ -29,19 +29,22 @@ class Margins:
         crosses -180 deg. For a neutral loop it is at most 1/``high_frequency_gain``.
     phase_margin : float
         Phase margin [rad], in (-pi, pi], at the gain crossover whose |PM| is smallest;
-        ``math.inf`` if |L| never crosses 1.
+        ``math.inf`` if |L| never crosses 1. The repr and :meth:`to_dict` give it in
+        degrees as ``phase_margin_deg``.
     phase_crossover_frequency : float
         w_pc [rad/s] of ``gain_margin`` (``nan`` if none, ``inf`` if the gain margin is the
-        neutral-type bound reached only as w -> inf).
+        neutral-type bound reached only as w -> inf, 0 if it is 1/|L(0)|).
     gain_crossover_frequency : float
         w_gc [rad/s] of ``phase_margin`` (``nan`` if none).
     delay_margin : float
         Extra input delay [s] that destabilises the loop: min over gain crossovers of
         (PM_i mod 2 pi) / w_gc_i; ``inf`` without a gain crossover, 0 for an unstable loop.
     max_sensitivity : float
-        Ms = max over w of 1/|1 + L(jw)| [-].
+        Ms = sup over 0 <= w <= inf of 1/|1 + L(jw)| [-], the limits w -> 0 and w -> inf
+        included (see Notes for how this differs from python-control's ``sm``).
     max_sensitivity_frequency : float
-        Frequency of Ms [rad/s] (``inf`` if Ms is a supremum reached only as w -> inf).
+        Frequency of Ms [rad/s] (``inf`` if Ms is a supremum reached only as w -> inf, 0 if
+        it is 1/|1 + L(0)|).
     stable : bool
         Closed-loop (internal) stability of the delayed loop.
     neutral : bool
@@ -51,13 +54,35 @@ class Margins:
         lim_{w -> inf} |L(jw)| [-].
     all_phase_crossovers, all_gain_crossovers : tuple of float
         Every crossing found [rad/s], ascending (phase crossovers of a delayed loop continue
-        without end; those listed lie in the analysed band, see ``messages``).
+        without end; those listed lie in the analysed band, see ``messages``). The phase
+        crossovers start with 0 when L(0) is finite and negative.
     unstable_closed_loop_poles : int or None
         Number of closed-loop characteristic roots in the open right half-plane
         (``None``: infinitely many, a neutral loop with ``high_frequency_gain >= 1``, or
         too many to count, |L| > 1 over more than 100 turns of the delay's phase).
     messages : tuple of str
         Explanations: why a margin is infinite, why the loop is unstable, etc.
+
+    Notes
+    -----
+    Where they overlap, the margins follow python-control's ``stability_margins``
+    (``control.stability_margins(L)`` of the rational loop, python-control 0.10): phase
+    crossovers are the frequencies w >= 0 where L(jw) is real and <= 0, so w = 0 counts
+    when L(0) is finite and negative, e.g. Kp = 2 on 1/(s - 1) has GM = 1/|L(0)| = 0.5 at
+    w = 0 (a zero at the origin, L(0) = 0, would give GM = inf there and never sets the
+    margin, so it is not listed). The selection rules (smallest |log GM|, smallest |PM|)
+    are python-control's, which follow Bavafi-Toosi, "A note on the gain and phase margin
+    concepts", Journal of Control and Systems Engineering 3(1), 2015, pp. 51-59. What
+    python-control lacks, the exact delay, the delay margin and the stability verdict,
+    is ours.
+
+    One difference stays: python-control's stability margin ``sm`` is the smallest
+    |1 + L(jw)| over the interior stationary points w > 0 of |1 + L|^2 only (``inf`` if
+    there is none), so it misses a supremum of the sensitivity approached as w -> 0 or
+    w -> inf. ``max_sensitivity`` is the true supremum: 1/``max_sensitivity`` equals ``sm``
+    when the closest approach to -1 is interior, and is smaller otherwise; e.g. for
+    L = 3 (s + 10)/(s + 2), |1 + L| = 4 |s + 8|/|s + 2| decreases to 4 as w -> inf:
+    ``sm`` is ``inf``, Ms = 1/4 at w = inf.
     """
 
     gain_margin: float
@@ -79,6 +104,26 @@ class Margins:
     def phase_margin_deg(self) -> float:
         """Phase margin [deg]."""
         return math.degrees(self.phase_margin)
+
+    def __repr__(self) -> str:
+        """The fields in order, the phase margin in degrees as ``phase_margin_deg``.
+
+        Values print as plain Python numbers; the repr is for reading, not for ``eval``
+        (the field itself is ``phase_margin`` [rad]).
+        """
+
+        def plain(x: Any) -> Any:  # numpy floats (a float subclass) as Python floats
+            if isinstance(x, tuple):
+                return tuple(plain(v) for v in x)
+            return float(x) if isinstance(x, float) else x
+
+        parts = []
+        for f in fields(self):
+            if f.name == "phase_margin":
+                parts.append(f"phase_margin_deg={self.phase_margin_deg!r}")
+            else:
+                parts.append(f"{f.name}={plain(getattr(self, f.name))!r}")
+        return f"{type(self).__name__}({', '.join(parts)})"
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary; infinite or undefined values become ``None``.
