@@ -17,18 +17,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from auvdepth.batch import (
+from auvdepth.controller import ControllerGains
+from auvdepth.errors import InputError, ModelError
+from auvdepth.ipdt import PAPER_IPDT, IPDTModel
+from auvdepth.simulate import simulate
+from auvdepth.simulation.batch import (
     BatchMetrics,
     PlantBatch,
     default_backend,
     discretize_batch,
     simulate_batch,
 )
-from auvdepth.controller import ControllerGains
-from auvdepth.errors import InputError, ModelError
-from auvdepth.ipdt import PAPER_IPDT, IPDTModel
-from auvdepth.sampling import discretize_delayed_zoh
-from auvdepth.simulate import simulate
+from auvdepth.simulation.zoh import discretize_delayed_zoh
 from auvdepth.statespace import LinearModel
 from auvdepth.transfer import TransferFunctionModel
 

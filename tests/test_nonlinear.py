@@ -323,8 +323,9 @@ def test_input_delay_shifts_the_first_response():
     # nothing reaches the vehicle before t = 5 dt (plus one step to show in the state)
     assert np.all(res.heave_velocity[:6] == 0.0)
     assert res.heave_velocity[6] != 0.0
-    with pytest.raises(InputError, match="not a multiple of dt"):
-        simulate_nonlinear("dsrv", PD, t_end=2.0, dt=dt, extra_delay=0.13)
+    # 6.5 samples: a_0 reaches the vehicle at t = 6.5 dt, inside the seventh step
+    frac = simulate_nonlinear("dsrv", PD, t_end=2.0, dt=dt, extra_delay=0.13)
+    assert np.all(frac.heave_velocity[:7] == 0.0) and frac.heave_velocity[7] != 0.0
 
 
 # ------------------------------------------------------------- large manoeuvres, metrics
@@ -644,20 +645,12 @@ def test_auto_backend_uses_numba_and_falls_back_to_python():
     res = simulate_nonlinear(model, PD, **kw)
     assert res.backend == "numba" and res.to_dict()["backend"] == "numba"
     assert simulate_nonlinear(model, PD, method="solve_ivp", **kw).backend == "python"
-    # a model whose equations were replaced by hand is not the compiled one: Python path
-    custom = build_nonlinear_model("dsrv", "fossen")
-    object.__setattr__(custom, "rhs", lambda w, q, th, d: (0.0, 0.0, q, w))
-    assert simulate_nonlinear(custom, PD, **kw).backend == "python"
-    with pytest.raises(InputError, match="supports the models of build_nonlinear_model"):
-        simulate_nonlinear(custom, PD, backend="numba", **kw)
     with pytest.raises(InputError, match="runs method 'rk4' only"):
         simulate_nonlinear(model, PD, method="solve_ivp", backend="numba", **kw)
 
 
 def test_backend_argument_without_numba(monkeypatch):
-    from auvdepth import _nonlinear_numba
-
-    monkeypatch.setattr(_nonlinear_numba, "numba_available", lambda: False)
+    monkeypatch.setenv("AUVDEPTH_NUMBA", "0")  # as if numba were not installed
     kw = {"t_end": 2.0, "dt": 0.1}
     assert simulate_nonlinear("dsrv", PD, **kw).backend == "python"
     assert simulate_nonlinear("dsrv", PD, backend="python", **kw).backend == "python"

@@ -1,11 +1,12 @@
 """Inputs and settings of the sampled-data depth loop.
 
 The loop's exogenous inputs, shared by the single-loop simulator
-(:func:`auvdepth.simulate.simulate`), the batched one (:mod:`auvdepth.batch`) and the
+(:func:`auvdepth.simulate.simulate`), the batched one (:mod:`auvdepth.simulation.batch`)
+and the
 observer-based loop: the depth command (a step or a sequence of (time, depth) commands,
 optionally pre-filtered, sampled exactly), an input-referred load disturbance with its
 exact per-sample response, and the validation of a run's settings into the per-sample
-controller and actuator coefficients (``_setup_run``). SI units and radians.
+controller and actuator coefficients (:func:`setup_run`). SI units and radians.
 """
 
 from __future__ import annotations
@@ -22,15 +23,10 @@ from numpy.typing import ArrayLike, NDArray
 from ._validation import finite, non_negative, positive
 from .controller import ControllerGains
 from .errors import InputError
-from .sampling import (
-    GRID_TOLERANCE,
-    _loop_coefficients,
-    _LoopCoefficients,
-    _ramp_response_vectors,
-    _split_delay,
-)
+from .simulation.loop import LoopCoefficients, loop_coefficients
+from .simulation.zoh import GRID_TOLERANCE
 
-__all__ = ["LoadDisturbance", "Reference"]
+__all__ = ["LoadDisturbance", "Reference", "RunSetup", "command_sequence", "setup_run"]
 
 _MAX_STEPS = 10_000_000
 
@@ -126,7 +122,8 @@ class LoadDisturbance:
         }
 
 
-def _commands(reference: Reference) -> list[tuple[float, float]]:
+def command_sequence(reference: Reference) -> list[tuple[float, float]]:
+    """The (time [s], depth [m]) commands of a step size or a command sequence, checked."""
     if isinstance(reference, (int, float, np.floating, np.integer)):
         return [(0.0, finite("reference", float(reference)))]
     try:
@@ -146,7 +143,7 @@ def _commands(reference: Reference) -> list[tuple[float, float]]:
     return items
 
 
-def _reference_samples(
+def reference_samples(
     commands: list[tuple[float, float]],
     time: FloatArray,
     dt: float,
@@ -173,33 +170,11 @@ def _reference_samples(
     return raw, filtered
 
 
-def _disturbance_increments(
-    load: LoadDisturbance, A: FloatArray, B: FloatArray, dt: float, delay: float, n_steps: int
-) -> FloatArray:
-    """Exact per-step forced response delta_k of the delayed load, shape (n_steps, nx)."""
-    nx = A.shape[0]
-    delta = np.zeros((n_steps, nx))
-    t_on = load.start_time + delay  # the load reaches the rational plant here
-    j, f = _split_delay(t_on, dt)
-    rho = load.ramp_rate
-    if j >= n_steps:
-        return delta
-    if f > 0.0:  # onset inside step j: only the part after the onset contributes
-        g_m, g_rho = _ramp_response_vectors(A, B, (1.0 - f) * dt)
-        delta[j] = g_m * load.magnitude + g_rho * rho
-        j += 1
-    if j < n_steps:
-        g_m, g_rho = _ramp_response_vectors(A, B, dt)
-        start_values = load.magnitude + rho * (np.arange(j, n_steps) * dt - t_on)
-        delta[j:] = np.outer(start_values, g_m) + g_rho * rho
-    return delta
-
-
 # --------------------------------------------------------------------------- settings
 
 
 @dataclass(frozen=True)
-class _RunSetup:
+class RunSetup:
     """Validated settings of a run, shared by :func:`simulate` and the batched simulator."""
 
     dt: float
@@ -210,12 +185,12 @@ class _RunSetup:
     commands: list[tuple[float, float]]
     raw_reference: FloatArray
     reference: FloatArray
-    coeffs: _LoopCoefficients
+    coeffs: LoopCoefficients
     divergence_bound: float
     messages: tuple[str, ...]
 
 
-def _setup_run(
+def setup_run(
     gains: ControllerGains,
     *,
     t_end: float,
@@ -231,7 +206,9 @@ def _setup_run(
     anti_windup: str,
     tracking_time: float | None,
     divergence_bound: float | None,
-) -> _RunSetup:
+    limit_on: str = "command",
+    observer: Any = None,
+) -> RunSetup:
     """Check the settings of a run (see :func:`simulate`) and sample the reference."""
     t_end = positive("t_end", t_end, "the simulation end time must be positive [s]")
     dt = positive("dt", dt, "the sample time must be positive [s]")
@@ -280,14 +257,14 @@ def _setup_run(
         )
     time: FloatArray = np.arange(n_steps + 1, dtype=np.float64) * dt
 
-    commands = _commands(reference)
+    commands = command_sequence(reference)
     late = [t for t, _ in commands if t > time[-1]]
     if late:
         messages.append(f"{len(late)} depth command(s) after the end of the run are ignored")
         commands = [(t, z) for t, z in commands if t <= time[-1]] or [(0.0, 0.0)]
-    raw_ref, ref = _reference_samples(commands, time, dt, prefilter_time, prefilter_order)
+    raw_ref, ref = reference_samples(commands, time, dt, prefilter_time, prefilter_order)
 
-    coeffs = _loop_coefficients(
+    coeffs = loop_coefficients(
         gains,
         dt,
         derivative_on,
@@ -296,12 +273,14 @@ def _setup_run(
         actuator_time_constant,
         anti_windup,
         tracking_time,
+        limit_on,
+        observer,
     )
     if divergence_bound is None:
         divergence_bound = 1e6 * max(1.0, float(np.max(np.abs(raw_ref))))
     else:
         divergence_bound = positive("divergence_bound", divergence_bound)
-    return _RunSetup(
+    return RunSetup(
         dt=dt,
         saturation=saturation,
         extra_delay=extra_delay,

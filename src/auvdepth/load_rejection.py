@@ -19,7 +19,7 @@ from .controller import ControllerGains
 from .errors import InputError
 from .frequency import Margins, stability_margins
 from .ipdt import IPDTModel
-from .metrics import _json_number
+from .metrics import json_number
 from .observer import DisturbanceObserver, _check_gains, _frequency_plant
 from .observer_margins import observer_stability_margins
 from .observer_simulation import permanent_saturation, simulate_with_observer
@@ -109,17 +109,17 @@ class LoadRejectionRow:
             "controller": self.controller,
             "plant": self.plant,
             "gains": self.gains.to_dict(),
-            "steady_state_error": _json_number(self.steady_state_error),
-            "predicted_steady_state_error": _json_number(self.predicted_steady_state_error),
-            "iae": _json_number(self.iae),
-            "recovery_time": _json_number(self.recovery_time),
-            "peak_error": _json_number(self.peak_error),
-            "gain_margin": _json_number(m.gain_margin),
-            "phase_margin_deg": _json_number(m.phase_margin_deg),
-            "delay_margin": _json_number(m.delay_margin),
-            "max_sensitivity": _json_number(m.max_sensitivity),
+            "steady_state_error": json_number(self.steady_state_error),
+            "predicted_steady_state_error": json_number(self.predicted_steady_state_error),
+            "iae": json_number(self.iae),
+            "recovery_time": json_number(self.recovery_time),
+            "peak_error": json_number(self.peak_error),
+            "gain_margin": json_number(m.gain_margin),
+            "phase_margin_deg": json_number(m.phase_margin_deg),
+            "delay_margin": json_number(m.delay_margin),
+            "max_sensitivity": json_number(m.max_sensitivity),
             "stable": bool(m.stable),
-            "equivalent_integral_gain": _json_number(self.equivalent_integral_gain),
+            "equivalent_integral_gain": json_number(self.equivalent_integral_gain),
             "permanent_saturation": self.permanent_saturation,
             "margins": m.to_dict(),
         }

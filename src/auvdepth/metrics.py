@@ -3,8 +3,8 @@
 :class:`StepMetrics` holds rise time, 2 % settling time, overshoot, peak stern-plane angle,
 IAE, ISE, steady-state error, time in saturation and disturbance recovery time;
 :func:`step_metrics` computes them from sampled series (crossing times interpolated
-linearly between samples). The batched simulator (:mod:`auvdepth.batch`) computes the same
-quantities in streaming form, sample by sample.
+linearly between samples) with the streaming accumulator that the batched simulator runs
+inside its loop (:func:`auvdepth.simulation.loop.metrics_update`): one definition.
 """
 
 from __future__ import annotations
@@ -18,7 +18,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._validation import finite, positive
 from .errors import InputError
-from .sampling import GRID_TOLERANCE
+from .jit import numba_available
+from .simulation.loop import MetricSettings, record_metrics, record_metrics_compiled
+from .simulation.zoh import GRID_TOLERANCE
 
 if TYPE_CHECKING:
     from .inputs import LoadDisturbance
@@ -29,7 +31,7 @@ __all__ = ["StepMetrics", "permanent_saturation", "step_metrics"]
 FloatArray = NDArray[np.float64]
 
 
-def _json_number(x: float | None) -> float | None:
+def json_number(x: float | None) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
@@ -79,37 +81,20 @@ class StepMetrics:
     def to_dict(self) -> dict[str, float | None]:
         """JSON-ready dictionary; undefined or non-finite values are None."""
         return {
-            "rise_time": _json_number(self.rise_time),
-            "settling_time": _json_number(self.settling_time),
-            "overshoot_percent": _json_number(self.overshoot_percent),
-            "peak_stern_plane": _json_number(self.peak_stern_plane),
-            "peak_stern_plane_deg": _json_number(self.peak_stern_plane_deg),
-            "iae": _json_number(self.iae),
-            "ise": _json_number(self.ise),
-            "steady_state_error": _json_number(self.steady_state_error),
-            "time_in_saturation": _json_number(self.time_in_saturation),
-            "recovery_time": _json_number(self.recovery_time),
+            "rise_time": json_number(self.rise_time),
+            "settling_time": json_number(self.settling_time),
+            "overshoot_percent": json_number(self.overshoot_percent),
+            "peak_stern_plane": json_number(self.peak_stern_plane),
+            "peak_stern_plane_deg": json_number(self.peak_stern_plane_deg),
+            "iae": json_number(self.iae),
+            "ise": json_number(self.ise),
+            "steady_state_error": json_number(self.steady_state_error),
+            "time_in_saturation": json_number(self.time_in_saturation),
+            "recovery_time": json_number(self.recovery_time),
         }
 
 
 # --------------------------------------------------------------------------- metrics
-
-
-def _trapezoid(y: FloatArray, t: FloatArray) -> float:
-    if y.size < 2:
-        return 0.0
-    return float(np.sum(np.diff(t) * (y[1:] + y[:-1])) / 2.0)
-
-
-def _first_crossing(t: FloatArray, s: FloatArray, level: float) -> float | None:
-    """First time the sampled signal s reaches ``level`` (linear interpolation)."""
-    hits = np.flatnonzero(s >= level)
-    if hits.size == 0:
-        return None
-    j = int(hits[0])
-    if j == 0:
-        return float(t[0])
-    return float(t[j - 1] + (t[j] - t[j - 1]) * (level - s[j - 1]) / (s[j] - s[j - 1]))
 
 
 def _settle_time(t: FloatArray, dev: FloatArray, band: float) -> float | None:
@@ -193,32 +178,24 @@ def step_metrics(
     else:
         k0 = int(np.searchsorted(t, float(step_time) - t_tol))
         k0 = min(k0, t.size - 1)
-    ts = float(t[k0])
-    y0 = float(y[k0]) if initial_value is None else finite("initial_value", initial_value)
+    y0 = math.nan if initial_value is None else finite("initial_value", initial_value)
     yf = float(r[-1]) if final_value is None else finite("final_value", final_value)
-    size = yf - y0
-    rise = settle = overshoot = None
-    if size != 0.0 and t.size - k0 >= 2:
-        tt = t[k0:]
-        progress = (y[k0:] - y0) / size  # 0 at the start, 1 at the target
-        t10 = _first_crossing(tt, progress, 0.1)
-        t90 = _first_crossing(tt, progress, 0.9)
-        if t10 is not None and t90 is not None:
-            rise = t90 - t10
-        s = _settle_time(tt, np.abs(progress - 1.0), band)
-        settle = None if s is None else s - ts
-        overshoot = 100.0 * max(0.0, float(np.max(progress)) - 1.0)
-    e = r - y
-    peak = None
-    in_sat: float | None = None
+    a = np.zeros(0)
     if stern_plane is not None:
         a = np.asarray(stern_plane, dtype=float).reshape(-1)
         if a.shape != t.shape:
             raise InputError("stern_plane must have the length of time")
-        peak = float(np.max(np.abs(a)))
-        if saturation is not None and math.isfinite(saturation):
-            at_limit = np.abs(a[:-1]) >= saturation * (1.0 - 1e-9)
-            in_sat = float(np.sum(np.diff(t)[at_limit]))
+    limited = saturation is not None and math.isfinite(saturation) and a.size > 0
+    threshold = saturation * (1.0 - 1e-9) if limited else math.inf  # type: ignore[operator]
+    ms = MetricSettings(k0, y0, yf, band, threshold)
+    run = record_metrics_compiled if numba_available() else None
+    run = run or record_metrics
+    with np.errstate(all="ignore"):  # inf and nan of a diverged record propagate
+        vals = run(ms, t, r, y, a)
+
+    def opt(i: int) -> float | None:
+        return None if math.isnan(vals[i]) else float(vals[i])
+
     recovery = None
     if disturbance_time is not None:
         kd = int(np.searchsorted(t, float(disturbance_time) - t_tol))
@@ -231,14 +208,14 @@ def step_metrics(
                 rec = _settle_time(t[kd:], dev, band * peak_dev)
                 recovery = None if rec is None else rec - float(disturbance_time)
     return StepMetrics(
-        rise_time=rise,
-        settling_time=settle,
-        overshoot_percent=overshoot,
-        peak_stern_plane=peak,
-        iae=_trapezoid(np.abs(e), t),
-        ise=_trapezoid(e * e, t),
-        steady_state_error=float(e[-1]),
-        time_in_saturation=in_sat,
+        rise_time=opt(0),
+        settling_time=opt(1),
+        overshoot_percent=opt(2),
+        peak_stern_plane=None if stern_plane is None else float(vals[3]),
+        iae=float(vals[4]),
+        ise=float(vals[5]),
+        steady_state_error=float(vals[6]),
+        time_in_saturation=opt(7) if limited else None,
         recovery_time=recovery,
     )
 
@@ -283,7 +260,7 @@ def permanent_saturation(
     return bool(np.all(at_limit) and same_side and abs(e[-1]) >= abs(e[k]))
 
 
-def _saturation_message(
+def saturation_message(
     result: SimulationResult, saturation: float, load: LoadDisturbance | None, window: float
 ) -> str:
     e = result.reference - result.depth
@@ -305,7 +282,7 @@ def _saturation_message(
     return msg
 
 
-def _flag_saturation(
+def flag_saturation(
     result: SimulationResult,
     saturation: float | None,
     load: LoadDisturbance | None,
@@ -314,5 +291,5 @@ def _flag_saturation(
     """The result with a 'permanent saturation' message appended if that is what happened."""
     if saturation is None or not permanent_saturation(result, saturation, window_fraction=window):
         return result
-    msg = _saturation_message(result, saturation, load, window)
+    msg = saturation_message(result, saturation, load, window)
     return replace(result, messages=(*result.messages, msg))

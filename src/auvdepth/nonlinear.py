@@ -54,7 +54,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import InputError, ModelError, VehicleFileError
-from .sampling import GRID_TOLERANCE  # noqa: F401  (defined here before the split)
+from .jit import jitable
 from .statespace import STATE_NAMES, build_linear_model, mass_matrix
 from .vehicle import Vehicle, load_vehicle, nonlinear_term
 
@@ -93,6 +93,7 @@ Rhs = Callable[[float, float, float, float], tuple[float, float, float, float]]
 # ------------------------------------------------------------------------------ model
 
 
+@jitable
 def crossflow_integrals(w: float, q: float, half_length: float) -> tuple[float, float]:
     """Exact strip integrals of the cross-flow velocity v(x) = w - q x over [-a, a].
 
@@ -184,7 +185,7 @@ class NonlinearModel:
     terms: tuple[str, ...]
     stern_plane_limit: float
     actuator_time_constant: float
-    rhs: Rhs = field(init=False, repr=False, compare=False)
+    coefficients: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         mm = np.asarray(self.mass_matrix, dtype=float)
@@ -196,15 +197,17 @@ class NonlinearModel:
         object.__setattr__(self, "pitch", {k: float(self.pitch.get(k, 0.0)) for k in _PITCH_TERMS})
         if self.restoring not in ("sin", "linear", "speed_dependent"):
             raise ModelError(f"unknown restoring-moment form {self.restoring!r}")
-        object.__setattr__(self, "rhs", _make_rhs(self))
+        extras = any(self.heave[k] for k in _HEAVE_TERMS[3:]) or any(
+            self.pitch[k] for k in _PITCH_TERMS[4:]
+        )
+        if self.restoring != "sin" and (extras or self.crossflow is not None):
+            raise ModelError("the 'fossen' model has no [nonlinear] terms")
+        object.__setattr__(self, "coefficients", rhs_coefficients(self))
 
-    def __getstate__(self) -> dict[str, Any]:
-        # the closure is rebuilt on unpickling (multiprocessing, dask)
-        return {k: v for k, v in self.__dict__.items() if k != "rhs"}
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        object.__setattr__(self, "rhs", _make_rhs(self))
+    def rhs(self, w: float, q: float, th: float, d: float) -> tuple[float, float, float, float]:
+        """(w', q', theta', z') at heave velocity w [m/s], pitch rate q [rad/s], pitch th
+        [rad] and stern-plane angle d [rad] (:func:`depth_plane_rhs`)."""
+        return depth_plane_rhs(self.coefficients, w, q, th, d)
 
     def derivatives(self, x: ArrayLike, delta_s: float) -> FloatArray:
         """x' = f(x, delta_s) for x = [w [m/s], q [rad/s], theta [rad], z [m]].
@@ -240,83 +243,69 @@ class NonlinearModel:
         }
 
 
-def _make_rhs(model: NonlinearModel) -> Rhs:
-    """The state derivative as a closure over plain floats (the simulator's inner loop)."""
+#: Forms of the restoring moment in :func:`depth_plane_rhs`'s coefficient vector.
+RESTORING_FORMS = {"sin": 0.0, "linear": 1.0, "speed_dependent": 2.0}
+
+
+def rhs_coefficients(model: NonlinearModel) -> FloatArray:
+    """The coefficient vector of :func:`depth_plane_rhs` for ``model``.
+
+    [restoring form, the linear terms premultiplied by the inverse mass matrix (a_ww, a_wq,
+    a_wd, a_qw, a_qq, a_qd, a_wr, a_qr), u0, u0^2, the inverse mass matrix (i11, i12, i21,
+    i22), Z_ww, Z_qq, Z_q2, Z_b, M_ww, M_qq, M_wq, the cross-flow factor k and half length].
+    """
     mi = np.linalg.inv(model.mass_matrix)
     i11, i12, i21, i22 = (float(v) for v in mi.ravel())
     h, p = model.heave, model.pitch
     u0 = model.speed
-    # linear part, premultiplied by the inverse mass matrix
-    aww, awq, awd = (i11 * h[k] + i12 * p[k] for k in ("w", "q", "delta_s"))
-    aqw, aqq, aqd = (i21 * h[k] + i22 * p[k] for k in ("w", "q", "delta_s"))
-    awr, aqr = i12 * p["restoring"], i22 * p["restoring"]
-    sin, cos = math.sin, math.cos
-    extras = any(h[k] for k in _HEAVE_TERMS[3:]) or any(p[k] for k in _PITCH_TERMS[4:])
-
-    if model.restoring == "speed_dependent":
-        u02 = u0 * u0
-
-        def f_speed(w: float, q: float, th: float, d: float) -> tuple[float, float, float, float]:
-            r = th * u02 / (u02 + w * w)
-            return (
-                aww * w + awq * q + awr * r + awd * d,
-                aqw * w + aqq * q + aqr * r + aqd * d,
-                q,
-                w * cos(th) - u0 * sin(th),
-            )
-
-        if extras or model.crossflow is not None:
-            raise ModelError("the 'fossen' model has no [nonlinear] terms")
-        return f_speed
-
-    if model.restoring == "linear":
-
-        def f_lin(w: float, q: float, th: float, d: float) -> tuple[float, float, float, float]:
-            return (
-                aww * w + awq * q + awr * th + awd * d,
-                aqw * w + aqq * q + aqr * th + aqd * d,
-                q,
-                w * cos(th) - u0 * sin(th),
-            )
-
-        if extras or model.crossflow is not None:
-            raise ModelError("the 'fossen' model has no [nonlinear] terms")
-        return f_lin
-
-    if not extras and model.crossflow is None:
-
-        def f_sin(w: float, q: float, th: float, d: float) -> tuple[float, float, float, float]:
-            s = sin(th)
-            return (
-                aww * w + awq * q + awr * s + awd * d,
-                aqw * w + aqq * q + aqr * s + aqd * d,
-                q,
-                w * cos(th) - u0 * s,
-            )
-
-        return f_sin
-
-    zww, zqq, zq2, zb = h["w|w|"], h["q|q|"], h["q^2"], h["cos(theta)"]
-    mww, mqq, mwq = p["w|w|"], p["q|q|"], p["w q"]
+    lin = [i11 * h[k] + i12 * p[k] for k in ("w", "q", "delta_s")]
+    lin += [i21 * h[k] + i22 * p[k] for k in ("w", "q", "delta_s")]
+    lin += [i12 * p["restoring"], i22 * p["restoring"]]
     kc, half = model.crossflow if model.crossflow is not None else (0.0, 0.0)
-    flow = crossflow_integrals
+    extra = [h["w|w|"], h["q|q|"], h["q^2"], h["cos(theta)"], p["w|w|"], p["q|q|"], p["w q"]]
+    form = RESTORING_FORMS[model.restoring]
+    return np.array([form, *lin, u0, u0 * u0, i11, i12, i21, i22, *extra, kc, half])
 
-    def f_full(w: float, q: float, th: float, d: float) -> tuple[float, float, float, float]:
-        s, c = sin(th), cos(th)
-        fz = zww * w * abs(w) + zqq * q * abs(q) + zq2 * q * q + zb * c
-        fm = mww * w * abs(w) + mqq * q * abs(q) + mwq * w * q
-        if kc:
-            ci, cj = flow(w, q, half)
-            fz -= kc * ci
-            fm += kc * cj
-        return (
-            aww * w + awq * q + awr * s + awd * d + i11 * fz + i12 * fm,
-            aqw * w + aqq * q + aqr * s + aqd * d + i21 * fz + i22 * fm,
-            q,
-            w * c - u0 * s,
-        )
 
-    return f_full
+@jitable
+def depth_plane_rhs(
+    c: FloatArray, w: float, q: float, th: float, d: float
+) -> tuple[float, float, float, float]:
+    """x' = f(x, delta_s) of the nonlinear depth-plane model (see the module docstring).
+
+    Parameters
+    ----------
+    c : ndarray
+        :func:`rhs_coefficients` of the model.
+    w, q, th : float
+        Heave velocity [m/s], pitch rate [rad/s], pitch angle [rad].
+    d : float
+        Applied stern-plane angle (plus any input-referred load) [rad].
+
+    Returns
+    -------
+    tuple of float
+        (w' [m/s^2], q' [rad/s^2], theta' [rad/s], z' [m/s]); z does not enter.
+    """
+    s, cth = math.sin(th), math.cos(th)
+    if c[0] == 2.0:  # MSS DSRV.m: M_theta U0^2 / (U0^2 + w^2)
+        r = th * c[10] / (c[10] + w * w)
+    elif c[0] == 1.0:
+        r = th
+    else:
+        r = s
+    fz = c[15] * w * abs(w) + c[16] * q * abs(q) + c[17] * q * q + c[18] * cth
+    fm = c[19] * w * abs(w) + c[20] * q * abs(q) + c[21] * w * q
+    if c[22] != 0.0:
+        ci, cj = crossflow_integrals(w, q, c[23])
+        fz -= c[22] * ci
+        fm += c[22] * cj
+    return (
+        c[1] * w + c[2] * q + c[7] * r + c[3] * d + c[11] * fz + c[12] * fm,
+        c[4] * w + c[5] * q + c[8] * r + c[6] * d + c[13] * fz + c[14] * fm,
+        q,
+        w * cth - c[9] * s,
+    )
 
 
 def _as_vehicle(vehicle: Vehicle | str) -> Vehicle:

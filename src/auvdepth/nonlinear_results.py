@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .controller import ControllerGains
 from .errors import InputError
-from .metrics import _json_number, step_metrics
+from .metrics import json_number, step_metrics
 
 FloatArray = NDArray[np.float64]
 
@@ -67,13 +67,13 @@ class NonlinearMetrics:
 
     def to_dict(self) -> dict[str, float | None]:
         """JSON-ready dictionary (None for undefined values), angles also in degrees."""
-        d = {k: _json_number(getattr(self, k)) for k in self.__dataclass_fields__}
-        d["peak_pitch_deg"] = _json_number(math.degrees(self.peak_pitch))
-        d["peak_stern_plane_deg"] = _json_number(math.degrees(self.peak_stern_plane))
+        d = {k: json_number(getattr(self, k)) for k in self.__dataclass_fields__}
+        d["peak_pitch_deg"] = json_number(math.degrees(self.peak_pitch))
+        d["peak_stern_plane_deg"] = json_number(math.degrees(self.peak_stern_plane))
         return d
 
 
-def _metrics(
+def nonlinear_metrics(
     t: FloatArray,
     r: FloatArray,
     z: FloatArray,
@@ -178,7 +178,7 @@ def manoeuvre_metrics(
         beta = -math.expm1(-dt / tau) if tau > 0.0 else 1.0
         band = rate_limit * dt / beta
     r, z, w, q, th, a, u = arrays
-    return _metrics(t, r, z, w, q, th, a, u, sat, band)
+    return nonlinear_metrics(t, r, z, w, q, th, a, u, sat, band)
 
 
 @dataclass(frozen=True)
@@ -266,11 +266,11 @@ class NonlinearResult:
             "dt": self.dt,
             "t_end": float(self.time[-1]),
             "extra_delay": self.extra_delay,
-            "saturation": _json_number(self.saturation),
+            "saturation": json_number(self.saturation),
             "saturation_deg": None
             if self.saturation is None
-            else _json_number(math.degrees(self.saturation)),
-            "rate_limit": _json_number(self.rate_limit),
+            else json_number(math.degrees(self.saturation)),
+            "rate_limit": json_number(self.rate_limit),
             "actuator_time_constant": self.actuator_time_constant,
             "gains": self.gains.to_dict(),
             "diverged": self.diverged,

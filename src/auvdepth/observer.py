@@ -233,7 +233,8 @@ def _check_gains(gains: Any) -> None:
         raise InputError(f"gains must be a ControllerGains, got {type(gains).__name__}")
 
 
-def _check_observer(observer: Any) -> None:
+def check_observer(observer: Any) -> None:
+    """Raise :class:`InputError` unless ``observer`` is a :class:`DisturbanceObserver`."""
     if not isinstance(observer, DisturbanceObserver):
         raise InputError(f"observer must be a DisturbanceObserver, got {type(observer).__name__}")
 
@@ -308,7 +309,7 @@ def _loop_model(
     gains: ControllerGains, observer: DisturbanceObserver, plant: Any
 ) -> _ObserverLoop:
     _check_gains(gains)
-    _check_observer(observer)
+    check_observer(observer)
     plant = _frequency_plant(plant)
     if isinstance(plant, IPDTModel):
         num, den, delay = np.array([plant.gain]), np.array([1.0, 0.0]), plant.dead_time
@@ -419,7 +420,7 @@ def observer_loop_frequency_response(
     >>> round(float(-L[0].real * 1e-8), 4)  # ~ K Ki_eq / w^2 = 1.47 * 0.149067 / 1e-8
     0.2191
     """
-    _check_observer(observer)
+    check_observer(observer)
     w = _positive_frequencies(omega)
     plant = _frequency_plant(plant)
     s = 1j * w
@@ -441,29 +442,13 @@ def observer_loop_frequency_response(
 _MOVED: dict[str, str] = {
     **dict.fromkeys(
         (
-            "DelayedZOH",
             "DEFAULT_SATURATION",
             "LoadDisturbance",
             "Reference",
             "SimulationResult",
-            "_DiscreteObserver",
-            "_LoopCoefficients",
-            "_LoopOutput",
-            "_MAX_STABILITY_STATES",
-            "_as_state_space",
-            "_discretize_observer",
-            "_disturbance_increments",
-            "_flag_saturation",
-            "_observer_loop_spectral_radius",
-            "_readonly",
-            "_run_observer_loop",
-            "_saturation_message",
-            "_setup_run",
-            "discretize_delayed_zoh",
             "disturbance_estimate",
             "permanent_saturation",
             "simulate_with_observer",
-            "step_metrics",
         ),
         "observer_simulation",
     ),

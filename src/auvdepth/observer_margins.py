@@ -23,14 +23,14 @@ from ._margins import _MARGINAL, _neutral_messages
 from .controller import ControllerGains
 from .errors import ModelError
 from .frequency import Margins, stability_margins
-from .metrics import _json_number
+from .metrics import json_number
 from .observer import (
     AnalysisPlant,
     DisturbanceObserver,
-    _check_observer,
     _frequency_plant,
     _loop_model,
     _ObserverLoop,
+    check_observer,
 )
 
 FloatArray = NDArray[np.float64]
@@ -417,9 +417,9 @@ class ObserverMarginCost:
             "without_observer": self.without_observer.to_dict(),
             "with_observer": self.with_observer.to_dict(),
             "equivalent_integral_gain": self.equivalent_integral_gain,
-            "gain_margin_ratio": _json_number(self.gain_margin_ratio),
-            "phase_margin_loss_deg": _json_number(math.degrees(self.phase_margin_loss)),
-            "delay_margin_loss": _json_number(self.delay_margin_loss),
+            "gain_margin_ratio": json_number(self.gain_margin_ratio),
+            "phase_margin_loss_deg": json_number(math.degrees(self.phase_margin_loss)),
+            "delay_margin_loss": json_number(self.delay_margin_loss),
         }
 
 
@@ -450,7 +450,7 @@ def observer_margin_cost(
     (0.9465, 37.9)
     """
     p = _frequency_plant(plant)
-    _check_observer(observer)
+    check_observer(observer)
     return ObserverMarginCost(
         without_observer=stability_margins(gains, p),
         with_observer=observer_stability_margins(gains, observer, p),

@@ -3,7 +3,7 @@
 How does a design tuned on the nominal model hold when the hydrodynamic coefficients are
 off by +-20-50 % and the speed varies? :func:`robustness_study` draws N plant variants
 (:mod:`auvdepth.uncertainty`), simulates the closed loop of each with the nominal design
-(:func:`auvdepth.batch.simulate_batch`, exact ZOH per variant, actuator limits), and
+(:func:`auvdepth.simulation.batch.simulate_batch`, exact ZOH per variant, actuator limits), and
 reduces them to distributions of rise time, settling time, overshoot, peak stern-plane
 angle, IAE, time in saturation, the fractions that diverge or do not settle, and, on a
 subsample, the gain, phase and delay margins with the exact delay
@@ -14,7 +14,7 @@ per-variant metrics, which are kept: 80 MB at 10^6 variants), locally or as task
 dask.distributed scheduler (``dask='local'`` starts a LocalCluster on loopback). The
 result depends only on the settings and the seed: not on the chunk size, the threads or
 where the chunks run (see :mod:`auvdepth.uncertainty` for the random streams and
-:mod:`auvdepth.batch` for the per-variant determinism).
+:mod:`auvdepth.simulation.batch` for the per-variant determinism).
 
 :func:`run_robustness` is the command-line entry: study, then the output folder (summary
 JSON, per-variant metrics, histograms, envelope plot), written atomically.
@@ -31,7 +31,6 @@ from typing import Any, Literal
 import numpy as np
 
 from ._validation import non_negative, positive
-from .batch import BatchMetrics, _check_backend
 from .controller import ControllerGains
 from .errors import InputError, OutputError
 from .ipdt import IPDTModel, identify
@@ -45,6 +44,7 @@ from .robustness_chunk import (
 from .robustness_report import RobustnessResult, format_robustness
 from .scaleout import Progress, execute, resolve_progress
 from .simulate import simulate
+from .simulation.batch import BatchMetrics, check_backend
 from .statespace import build_linear_model
 from .transfer import depth_transfer_function
 from .uncertainty import Uncertainty
@@ -221,7 +221,7 @@ def robustness_study(
     design, nominal_ipdt, notes = _design(veh, conv, rule, gain_margin, fit_method, gains)
     sat = veh.stern_plane_limit if saturation == "vehicle" else saturation
     tau = veh.actuator_time_constant if actuator_time_constant is None else actuator_time_constant
-    chosen = _check_backend(backend)
+    chosen = check_backend(backend)
     settings = RobustnessSettings(
         vehicle=veh,
         convention=conv,
@@ -314,10 +314,10 @@ def robustness_study(
 
 
 def _resolve_threads(threads: int | None, backend: str) -> int:
-    from .batch import _default_threads
+    from .simulation.batch import default_threads
 
     if threads is None:
-        return _default_threads() if backend == "numba" else 1
+        return default_threads() if backend == "numba" else 1
     if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
         raise InputError(f"threads must be a positive integer, got {threads!r}")
     return int(threads)

@@ -12,10 +12,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .batch import BatchMetrics, PlantBatch, simulate_batch
 from .controller import ControllerGains
 from .errors import AuvdepthError
 from .ipdt import IPDTModel
+from .simulation.batch import BatchMetrics, PlantBatch, simulate_batch
 from .statespace import LinearModel
 from .transfer import depth_transfer_function
 from .uncertainty import (

@@ -23,9 +23,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .batch import METRIC_NAMES, BatchMetrics
 from .report import atomic_output_dir, write_json
 from .simulate import SimulationResult
+from .simulation.batch import METRIC_NAMES, BatchMetrics
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

@@ -21,10 +21,11 @@ for steps between samples (superposition; the plant is linear).
 
 All quantities are SI and radians; degrees appear only in CSV columns and ``*_deg`` names.
 
-The exact discretisation and the per-sample loop live in :mod:`auvdepth.sampling`, the step
-metrics in :mod:`auvdepth.metrics`, the commands, load disturbances and the validation of
-the settings in :mod:`auvdepth.inputs`; their public names are re-exported here. The batched
-version (many loops at once) is :func:`auvdepth.batch.simulate_batch`.
+The per-sample law and the time loop are :mod:`auvdepth.simulation.loop` (shared with the
+observer, nonlinear and batched simulators), the exact discretisation
+:mod:`auvdepth.simulation.zoh`, the step metrics :mod:`auvdepth.metrics`, the commands, load
+disturbances and the validation of the settings :mod:`auvdepth.inputs`. The batched
+version (many loops at once) is :func:`auvdepth.simulation.batch.simulate_batch`.
 """
 
 from __future__ import annotations
@@ -42,38 +43,37 @@ from numpy.typing import NDArray
 
 from .controller import ControllerGains
 from .errors import InputError, ModelError, OutputError
-from .inputs import (
-    LoadDisturbance,
-    Reference,
-    _disturbance_increments,
-    _setup_run,
-)
-from .inputs import _commands as _commands  # re-exported: used by the nonlinear loop
-from .inputs import _reference_samples as _reference_samples  # re-exported
-from .inputs import _RunSetup as _RunSetup  # re-exported
+from .inputs import LoadDisturbance, Reference, setup_run
 from .ipdt import IPDTModel
-from .metrics import StepMetrics, _flag_saturation, _json_number, step_metrics
-from .sampling import (
-    GRID_TOLERANCE,
-    DelayedZOH,
-    _loop_spectral_radius,
-    _run_loop,
-    discretize_delayed_zoh,
+from .jit import numba_available
+from .metrics import StepMetrics, flag_saturation, json_number, step_metrics
+from .observer import DisturbanceObserver
+from .simulation.loop import (
+    LINEAR,
+    DiscretePlant,
+    LoopCoefficients,
+    MetricSettings,
+    run_loop,
+    run_loop_compiled,
 )
-from .sampling import _loop_coefficients as _loop_coefficients  # re-exported
-from .sampling import _split_delay as _split_delay  # re-exported
+from .simulation.zoh import GRID_TOLERANCE, DelayedZOH, discretize_delayed_zoh, load_increments
 from .statespace import LinearModel
 from .transfer import TransferFunctionModel
 
 __all__ = [
+    "BACKENDS",
     "DEFAULT_SATURATION",
     "GRID_TOLERANCE",
     "DelayedZOH",
+    "DiscreteObserver",
     "LoadDisturbance",
     "Reference",
     "SimulationResult",
     "StepMetrics",
     "discretize_delayed_zoh",
+    "discretize_observer",
+    "loop_spectral_radius",
+    "run_record",
     "simulate",
     "step_metrics",
 ]
@@ -81,15 +81,26 @@ __all__ = [
 #: Default stern-plane travel limit, +-30 deg (the DSRV's) [rad].
 DEFAULT_SATURATION: float = math.radians(30.0)
 
+#: Implementations of the loop (``'auto'`` takes numba when it is installed).
+BACKENDS: dict[str, str] = {
+    "numba": "the loop compiled by numba (optional extra auvdepth[fast]); equal results",
+    "python": "the same functions interpreted",
+}
+
 Plant = IPDTModel | LinearModel | TransferFunctionModel
 FloatArray = NDArray[np.float64]
+_EMPTY = np.zeros(0)
+_MAX_STABILITY_STATES = 300
 
 
 # --------------------------------------------------------------------------- plants
 
 
 @dataclass(frozen=True)
-class _StateSpacePlant:
+class StateSpacePlant:
+    """A plant as x' = A x + B u(t - delay) with the depth at ``output_index`` (internal form
+    of the simulators; ``vehicle_indices`` are the (w, q, theta) states of a vehicle)."""
+
     A: FloatArray
     B: FloatArray
     output_index: int
@@ -98,9 +109,10 @@ class _StateSpacePlant:
     vehicle_indices: tuple[int, int, int] | None  # (w, q, theta) for a vehicle model
 
 
-def _as_state_space(plant: Plant, extra_delay: float) -> _StateSpacePlant:
+def as_state_space(plant: Plant, extra_delay: float = 0.0) -> StateSpacePlant:
+    """:class:`StateSpacePlant` of an IPDT, linear or transfer-function model."""
     if isinstance(plant, IPDTModel):
-        return _StateSpacePlant(
+        return StateSpacePlant(
             np.zeros((1, 1)),
             np.array([plant.gain]),
             0,
@@ -114,7 +126,7 @@ def _as_state_space(plant: Plant, extra_delay: float) -> _StateSpacePlant:
             idx = (names.index("w"), names.index("q"), names.index("theta"))
         except ValueError:
             idx = None
-        return _StateSpacePlant(
+        return StateSpacePlant(
             np.array(plant.A), np.array(plant.B), plant.depth_index, extra_delay, "linear", idx
         )
     if isinstance(plant, TransferFunctionModel):
@@ -130,9 +142,7 @@ def _as_state_space(plant: Plant, extra_delay: float) -> _StateSpacePlant:
         A[:-1, 1:] = np.eye(order - 1)
         B = np.zeros(order)
         B[order - num.size :] = num
-        return _StateSpacePlant(
-            A, B, 0, plant.input_delay + extra_delay, "transfer_function", None
-        )
+        return StateSpacePlant(A, B, 0, plant.input_delay + extra_delay, "transfer_function", None)
     raise InputError(
         "plant must be an IPDTModel, a LinearModel or a TransferFunctionModel, "
         f"got {type(plant).__name__}"
@@ -142,7 +152,8 @@ def _as_state_space(plant: Plant, extra_delay: float) -> _StateSpacePlant:
 # --------------------------------------------------------------------------- results
 
 
-def _readonly(a: FloatArray) -> FloatArray:
+def readonly(a: FloatArray) -> FloatArray:
+    """``a``, made read-only (the series of frozen results)."""
     a.setflags(write=False)
     return a
 
@@ -221,7 +232,7 @@ class SimulationResult:
             "gains": self.gains.to_dict(),
             "diverged": self.diverged,
             "loop_stable": self.loop_stable,
-            "spectral_radius": _json_number(self.spectral_radius),
+            "spectral_radius": json_number(self.spectral_radius),
             "messages": list(self.messages),
             "metrics": self.metrics.to_dict(),
         }
@@ -255,11 +266,11 @@ class SimulationResult:
         if isinstance(target, (str, os.PathLike)):
             try:
                 with Path(target).open("w", newline="", encoding="utf-8") as fh:
-                    _write_rows(fh, list(cols), rows)
+                    write_rows(fh, list(cols), rows)
             except OSError as exc:
                 raise OutputError(f"cannot write CSV file {os.fspath(target)!r}: {exc}") from None
         else:
-            _write_rows(target, list(cols), rows)
+            write_rows(target, list(cols), rows)
 
     def to_csv(self) -> str:
         """The CSV text of :meth:`write_csv`."""
@@ -268,10 +279,146 @@ class SimulationResult:
         return buf.getvalue()
 
 
-def _write_rows(fh: IO[str], header: list[str], rows: FloatArray) -> None:
+def write_rows(fh: IO[str], header: list[str], rows: FloatArray) -> None:
+    """CSV rows (10 significant digits) under ``header``."""
     writer = csv.writer(fh, lineterminator="\n")
     writer.writerow(header)
     writer.writerows([[f"{v:.10g}" for v in row] for row in rows.tolist()])
+
+
+# --------------------------------------------------------------------------- the loop
+
+
+def loop_function(backend: str, hook: Any = None) -> Any:
+    """:func:`~auvdepth.simulation.loop.run_loop`, compiled or interpreted per ``backend``
+    (``'auto'``, ``'numba'`` or ``'python'``); a Python ``hook`` needs the interpreted one."""
+    if backend not in ("auto", *BACKENDS):
+        raise InputError(f"backend must be 'auto', 'numba' or 'python', got {backend!r}")
+    if backend == "numba" and not numba_available():
+        raise InputError("backend 'numba' needs the numba package; install it or use 'python'")
+    if backend == "numba" and hook is not None:
+        raise InputError("backend 'numba' runs the built-in plants only; use backend='python'")
+    if backend == "python" or hook is not None or not numba_available():
+        return run_loop
+    return run_loop_compiled
+
+
+def run_record(
+    plant: DiscretePlant,
+    c: LoopCoefficients,
+    x0: FloatArray,
+    reference: FloatArray,
+    time: FloatArray,
+    backend: str = "auto",
+    hook: Any = None,
+) -> tuple[FloatArray, FloatArray, FloatArray, bool, str]:
+    """Run the loop and keep its record: (states, command, applied, diverged, backend used)."""
+    n, nx = reference.size, x0.size
+    states, command, applied = np.zeros((n, nx)), np.zeros(n), np.zeros(n)
+    fn = loop_function(backend, hook)
+    none = MetricSettings(0, math.nan, 0.0, 0.02, math.inf)
+    with np.errstate(over="ignore", invalid="ignore"):
+        m, diverged = fn(
+            plant, c, x0, reference, reference, time, none, hook, states, _EMPTY, command,
+            applied, np.zeros((0, n)), _EMPTY,
+        )  # fmt: skip
+    used = "python" if fn is run_loop else "numba"
+    return states[:m], command[:m], applied[:m], bool(diverged), used
+
+
+def linear_plant(
+    disc: DelayedZOH, output_index: int, load: FloatArray, bound: float
+) -> DiscretePlant:
+    """:class:`~auvdepth.simulation.loop.DiscretePlant` of a discretised linear plant."""
+    return DiscretePlant(
+        LINEAR, output_index, disc.delay_steps, disc.delay_fraction, disc.dt, disc.phi,
+        disc.gamma0, disc.gamma1, load, _EMPTY, _EMPTY, bound,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class DiscreteObserver:
+    """The disturbance observer at sample time dt (see :func:`discretize_observer`).
+
+    ``coefficients`` are (e^{-dt/lambda}, weight of y_{k-1}, weight of y_k, 1/(K lambda),
+    and the pole and the two input weights of Q e^{-ds} on the held applied angle);
+    ``delay_steps`` the whole samples of the observer's delay.
+    """
+
+    coefficients: tuple[float, float, float, float, float, float, float]
+    delay_steps: int
+    delay_fraction: float
+
+
+def discretize_observer(observer: DisturbanceObserver, dt: float) -> DiscreteObserver:
+    """Discretise d_hat = Q(s) [(s/K) y - e^{-ds} a] for sample time ``dt`` [s].
+
+    z = Q e^{-ds} a: a is held over each sample, so z is exact at the samples (delayed ZOH
+    of 1/(lambda s + 1), fractional delays included). (s/K) Q y = (y - v)/(K lambda) with
+    v = y/(lambda s + 1): v is updated from y_{k-1}, y_k as if y were linear between them
+    (triangle hold), v_k = p v_{k-1} + (1 - p - b) y_{k-1} + b y_k with p = e^{-dt/lambda},
+    b = 1 - (1 - p) lambda/dt; exact when y is piecewise linear, else second order in dt.
+    """
+    lam = observer.time_constant
+    x = dt / lam
+    one_minus = -math.expm1(-x)  # 1 - e^{-dt/lambda}
+    slope = (x + math.expm1(-x)) / x if x > 1e-4 else x / 2.0 - x * x / 6.0 + x**3 / 24.0
+    u = discretize_delayed_zoh([[-1.0 / lam]], [1.0 / lam], dt, observer.dead_time)
+    coefficients = (
+        1.0 - one_minus,
+        one_minus - slope,
+        slope,
+        1.0 / (observer.gain * lam),
+        float(u.phi[0, 0]),
+        float(u.gamma0[0]),
+        float(u.gamma1[0]),
+    )
+    return DiscreteObserver(coefficients, u.delay_steps, u.delay_fraction)
+
+
+def loop_spectral_radius(disc: DelayedZOH, output_index: int, c: LoopCoefficients) -> float | None:
+    """Spectral radius of the linear sampled-data loop (limits inactive, r = 0, no load).
+
+    State at t_k: x_k, a_{k-1} ... a_{k-M}, I_k (with integral action), D_{k-1}, s_{k-1},
+    and with the observer v_{k-1}, y_{k-1}, z_k. None when the delay buffer makes the
+    matrix larger than 300 (400 with the observer) states.
+    """
+    nx = disc.phi.shape[0]
+    n, nq = disc.delay_steps, (c.ob_delay_steps if c.observer else 0)
+    nb = max(n, nq) + 1
+    ib, ii = nx, nx + nb
+    has_integral = c.ki_dt != 0.0
+    idd = ii + (1 if has_integral else 0)
+    iv = idd + 2
+    dim = iv + (3 if c.observer else 0)
+    if dim > _MAX_STABILITY_STATES + (100 if c.observer else 0):
+        return None
+    unit = np.eye(dim)
+    y_row = unit[output_index]
+    d_row = c.d_alpha * unit[idd] + c.d_gain * (-y_row - unit[idd + 1])
+    u_row = -c.kp * y_row + d_row + (unit[ii] if has_integral else 0.0)
+    if c.observer:
+        v_row = c.ob_y_pole * unit[iv] + c.ob_y_prev * unit[iv + 1] + c.ob_y_now * y_row
+        u_row = u_row - ((y_row - v_row) * c.ob_inv_gain_tc - unit[iv + 2])
+    a_row = (1.0 - c.beta) * unit[ib] + c.beta * u_row
+
+    def past(j: int) -> FloatArray:  # a_{k-j} in terms of the state at t_k
+        return np.asarray(a_row if j == 0 else unit[ib + j - 1])
+
+    m = np.zeros((dim, dim))
+    m[:nx, :nx] = disc.phi
+    m[:nx] += np.outer(disc.gamma0, past(n)) + np.outer(disc.gamma1, past(n + 1))
+    m[ib] = a_row
+    m[ib + 1 : ib + nb] = unit[ib : ib + nb - 1]
+    if has_integral:
+        m[ii] = unit[ii] - c.ki_dt * y_row
+    m[idd] = d_row
+    m[idd + 1] = -y_row
+    if c.observer:
+        m[iv] = v_row
+        m[iv + 1] = y_row
+        m[iv + 2] = c.ob_u_pole * unit[iv + 2] + c.ob_h0 * past(nq) + c.ob_h1 * past(nq + 1)
+    return float(np.max(np.abs(np.linalg.eigvals(m))))
 
 
 # --------------------------------------------------------------------------- public entry
@@ -287,6 +434,7 @@ def simulate(
     saturation: float | None = DEFAULT_SATURATION,
     rate_limit: float | None = None,
     actuator_time_constant: float = 0.0,
+    limit_on: Literal["command", "state"] = "command",
     derivative_on: Literal["measurement", "error"] = "measurement",
     extra_delay: float = 0.0,
     disturbance: LoadDisturbance | None = None,
@@ -295,6 +443,9 @@ def simulate(
     anti_windup: Literal["back_calculation", "conditional", "none"] = "back_calculation",
     tracking_time: float | None = None,
     divergence_bound: float | None = None,
+    observer: DisturbanceObserver | None = None,
+    saturation_window: float = 0.2,
+    backend: Literal["auto", "numba", "python"] = "auto",
 ) -> SimulationResult:
     """Simulate the sampled-data depth loop from rest at z = 0.
 
@@ -321,6 +472,9 @@ def simulate(
         Stern-plane rate limit [rad/s], > 0; None for none.
     actuator_time_constant : float
         Time constant of a first-order actuator lag [s], >= 0 (0: none).
+    limit_on : {'command', 'state'}
+        Where the travel and rate limits act: on the command before the lag (default), or
+        on the lag's state (the servo of MSS DSRV.py and remus100.py).
     derivative_on : {'measurement', 'error'}
         Derivative of -depth (default: no derivative kick on a set-point step) or of the
         error.
@@ -341,6 +495,14 @@ def simulate(
     divergence_bound : float, optional
         Stop when the Euclidean norm of the plant state exceeds this [SI]; default
         1e6 max(1, max |command|).
+    observer : DisturbanceObserver, optional
+        A disturbance observer inside the loop, u_k = u_C,k - d_hat_k (see
+        :func:`auvdepth.observer_simulation.simulate_with_observer`).
+    saturation_window : float
+        Final fraction of the run [-] examined for permanent saturation.
+    backend : {'auto', 'numba', 'python'}
+        The compiled loop (numba, when installed) or the same functions interpreted;
+        equal results (to 1e-12).
 
     Returns
     -------
@@ -387,7 +549,17 @@ def simulate(
     >>> round(float(res.depth[-1]), 4), res.diverged, round(res.metrics.rise_time, 2)
     (1.0, False, 9.25)
     """
-    setup = _setup_run(
+    if observer is not None and not isinstance(observer, DisturbanceObserver):
+        raise InputError(f"observer must be a DisturbanceObserver, got {type(observer).__name__}")
+    if not 0.0 < saturation_window <= 1.0:
+        raise InputError(f"saturation_window must be in (0, 1], got {saturation_window!r}")
+    if limit_on not in ("command", "state"):
+        raise InputError(f"limit_on must be 'command' or 'state', got {limit_on!r}")
+    if disturbance is not None and not isinstance(disturbance, LoadDisturbance):
+        raise InputError(
+            f"disturbance must be a LoadDisturbance, got {type(disturbance).__name__}"
+        )
+    setup = setup_run(
         gains,
         t_end=t_end,
         dt=dt,
@@ -402,17 +574,11 @@ def simulate(
         anti_windup=anti_windup,
         tracking_time=tracking_time,
         divergence_bound=divergence_bound,
+        limit_on=limit_on,
+        observer=None if observer is None else discretize_observer(observer, dt),
     )
-    if disturbance is not None and not isinstance(disturbance, LoadDisturbance):
-        raise InputError(
-            f"disturbance must be a LoadDisturbance, got {type(disturbance).__name__}"
-        )
-    dt, saturation, time, commands = setup.dt, setup.saturation, setup.time, setup.commands
-    raw_ref, ref, coeffs = setup.raw_reference, setup.reference, setup.coeffs
-    n_steps, divergence_bound = setup.n_steps, setup.divergence_bound
-    messages = list(setup.messages)
-
-    ss = _as_state_space(plant, setup.extra_delay)
+    dt, time, messages = setup.dt, setup.time, list(setup.messages)
+    ss = as_state_space(plant, setup.extra_delay)
     disc = discretize_delayed_zoh(ss.A, ss.B, dt, ss.delay)
     if disc.delay_fraction > 0.0:
         messages.append(
@@ -421,20 +587,36 @@ def simulate(
         )
     if ss.delay >= time[-1]:
         messages.append("the input delay is not shorter than the run: the depth never responds")
-    delta = None
-    load = np.zeros_like(time)
-    if disturbance is not None:
-        delta = _disturbance_increments(disturbance, ss.A, ss.B, dt, ss.delay, n_steps)
-        load = disturbance.value(time)
-
-    out = _run_loop(disc, ss.output_index, coeffs, ref, delta, divergence_bound)
-    m = out.last_sample + 1
-    if out.diverged:
+    if observer is not None:
         messages.append(
-            f"the loop diverged: the plant state exceeded {divergence_bound:g} at "
-            f"t = {(out.last_sample + 1) * dt:g} s; the series stop at t = {time[m - 1]:g} s"
+            f"disturbance observer: lambda = {observer.time_constant:g} s on the nominal model "
+            f"K = {observer.gain:g} m/(s rad), d = {observer.dead_time:g} s, fed the applied "
+            "angle"
         )
-    rho = _loop_spectral_radius(disc, ss.output_index, coeffs, gains.ki != 0.0)
+    load = np.zeros((0, ss.A.shape[0]))
+    load_values = np.zeros_like(time)
+    if disturbance is not None:
+        load = load_increments(
+            ss.A, ss.B, dt, ss.delay, setup.n_steps, disturbance.start_time,
+            disturbance.magnitude, disturbance.ramp_rate,
+        )  # fmt: skip
+        load_values = disturbance.value(time)
+    c = setup.coeffs
+    states, command, applied, diverged, _ = run_record(
+        linear_plant(disc, ss.output_index, load, setup.divergence_bound),
+        c,
+        np.zeros(ss.A.shape[0]),
+        setup.reference,
+        time,
+        backend,
+    )
+    m = command.size
+    if diverged:
+        messages.append(
+            f"the loop diverged: the plant state exceeded {setup.divergence_bound:g} at "
+            f"t = {m * dt:g} s; the series stop at t = {time[m - 1]:g} s"
+        )
+    rho = loop_spectral_radius(disc, ss.output_index, c)
     loop_stable = None if rho is None else rho < 1.0
     if rho is None:
         messages.append("stability of the linear loop not checked: the delay buffer is too long")
@@ -443,33 +625,35 @@ def simulate(
             f"the linear sampled-data loop is not asymptotically stable "
             f"(spectral radius {rho:.6g} >= 1)"
         )
-
-    states = out.states
     depth = states[:, ss.output_index].copy()
     vehicle = ss.vehicle_indices
-    step_time = commands[-1][0]
+    step_time = setup.commands[-1][0]
     metrics = step_metrics(
         time[:m],
-        raw_ref[:m],
+        setup.raw_reference[:m],
         depth,
-        stern_plane=out.applied,
-        saturation=saturation,
+        stern_plane=applied,
+        saturation=setup.saturation,
         step_time=step_time if step_time <= time[m - 1] else None,
         disturbance_time=None if disturbance is None else disturbance.start_time,
     )
+
+    def series(i: int | None) -> FloatArray | None:
+        return None if i is None else readonly(states[:, i].copy())
+
     result = SimulationResult(
-        time=_readonly(time[:m].copy()),
-        reference=_readonly(raw_ref[:m].copy()),
-        filtered_reference=_readonly(ref[:m].copy()),
-        depth=_readonly(depth),
-        stern_plane=_readonly(out.applied),
-        stern_plane_command=_readonly(out.command),
-        disturbance=_readonly(load[:m].copy()),
-        heave_velocity=None if vehicle is None else _readonly(states[:, vehicle[0]].copy()),
-        pitch=None if vehicle is None else _readonly(states[:, vehicle[2]].copy()),
-        pitch_rate=None if vehicle is None else _readonly(states[:, vehicle[1]].copy()),
+        time=readonly(time[:m].copy()),
+        reference=readonly(setup.raw_reference[:m].copy()),
+        filtered_reference=readonly(setup.reference[:m].copy()),
+        depth=readonly(depth),
+        stern_plane=readonly(applied),
+        stern_plane_command=readonly(command),
+        disturbance=readonly(load_values[:m].copy()),
+        heave_velocity=series(None if vehicle is None else vehicle[0]),
+        pitch=series(None if vehicle is None else vehicle[2]),
+        pitch_rate=series(None if vehicle is None else vehicle[1]),
         metrics=metrics,
-        diverged=out.diverged,
+        diverged=diverged,
         loop_stable=loop_stable,
         spectral_radius=rho,
         messages=tuple(messages),
@@ -478,5 +662,5 @@ def simulate(
         input_delay=ss.delay,
         gains=gains,
     )
-    # a load beyond the stern plane's authority is reported, not hidden (issue #7)
-    return _flag_saturation(result, saturation, disturbance, 0.2)
+    # a load beyond the stern plane's authority is reported, not hidden
+    return flag_saturation(result, setup.saturation, disturbance, saturation_window)

@@ -28,7 +28,7 @@ from .report import (
     write_json,
 )
 from .report_paper import _margin_cells
-from .simulate import _write_rows
+from .simulate import write_rows
 from .tuning import RULES
 from .verify_checks import _pair_text, _pitch
 
@@ -168,7 +168,7 @@ def _write_series(path: Path, sv: StepVerification) -> None:
     n = min(len(v) for v in cols.values())
     rows = np.column_stack([np.asarray(v[:n], dtype=np.float64) for v in cols.values()])
     with path.open("w", encoding="utf-8") as fh:  # text mode, as the file was written before
-        _write_rows(fh, list(cols), rows)
+        write_rows(fh, list(cols), rows)
 
 
 def _margin_row(label: str, m: Margins) -> list[Any]:

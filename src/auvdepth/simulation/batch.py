@@ -1,26 +1,19 @@
 """Batched closed-loop simulation: N sampled-data depth loops at once.
 
-The same sampled-data loop as :func:`auvdepth.simulate.simulate` (exact ZOH, exact
-fractional input delay, P/PI/PD/PID with the derivative on the measurement or the error,
-travel and rate limits, first-order actuator lag, anti-windup, pre-filtered reference),
-run for N plant variants that share the controller, actuator and reference. Each variant
-has its own A, B and input delay; the per-variant exact discretisation is batched
-(:func:`discretize_batch`).
-
-The step metrics (rise time, 2 % settling time, overshoot, peak stern-plane angle, IAE,
-ISE, steady-state error, time in saturation) are computed inside the loop in streaming
-form, so no (N, samples) array is stored; full trajectories are kept only for the
-variants asked for in ``keep``, and the envelope (minimum and maximum depth over the
-variants at each sample) is accumulated on the fly. Memory is O(N + kept * samples).
+The loop of :func:`auvdepth.simulate.simulate` (:func:`auvdepth.simulation.loop.run_loop`)
+for N linear plant variants that share the controller, actuator and reference; each variant
+has its own A, B and input delay, discretised exactly (:func:`discretize_batch`). The step
+metrics are streamed inside the loop (no (N, samples) array is stored); full trajectories
+are kept only for the variants in ``keep``, and the envelope (minimum and maximum depth over
+the variants at each sample) is accumulated on the fly. Memory is O(N + kept * samples).
 
 A variant whose state leaves the divergence bound is stopped there and flagged
-(``diverged``, ``divergence_time``); its other metrics are NaN. (The single-loop
-simulator instead reports the metrics of the truncated record.)
+(``diverged``, ``divergence_time``); its other metrics are NaN.
 
-Two kernels compute the same numbers (to rounding): ``'numba'`` (compiled, multi-threaded
-over blocks of variants; used when numba is installed) and ``'numpy'`` (vector operations
-over the batch, the time loop in Python). A given backend is bit-reproducible: every
-variant's arithmetic is independent of the batch it is computed in.
+Two kernels: ``'numba'`` runs the compiled loop once per variant, threads over blocks of
+variants (:func:`auvdepth.simulation.loop.run_lanes`); ``'numpy'`` runs the same law
+functions over arrays of variants. One variant's numbers never depend on the rest of the
+batch, the blocks or the threads.
 """
 
 from __future__ import annotations
@@ -34,20 +27,26 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _batch_kernels as kern
-from . import _kernel_numba
-from .batch_discretize import (
-    BatchDiscretization,
-    _discretize_split,
-    _split_delays,
-    discretize_batch,
+from ..controller import ControllerGains
+from ..errors import InputError, ModelError
+from ..inputs import Reference, setup_run
+from ..jit import numba_available
+from ..metrics import StepMetrics
+from ..observer import DisturbanceObserver
+from ..simulate import DEFAULT_SATURATION, Plant, as_state_space, discretize_observer, readonly
+from .loop import METRIC_NAMES as _STEP_METRICS
+from .loop import (
+    N_ACCUMULATORS,
+    N_CONTROLLER_STATES,
+    LoopCoefficients,
+    MetricSettings,
+    control_step,
+    metrics_finish,
+    metrics_start,
+    metrics_update,
+    run_lanes_compiled,
 )
-from .batch_threads import _run_numba
-from .controller import ControllerGains
-from .errors import InputError, ModelError
-from .metrics import StepMetrics
-from .sampling import GRID_TOLERANCE
-from .simulate import DEFAULT_SATURATION, Plant, Reference, _as_state_space, _setup_run
+from .zoh import GRID_TOLERANCE, BatchDiscretization, discretize_batch
 
 __all__ = [
     "BACKENDS",
@@ -56,7 +55,9 @@ __all__ = [
     "BatchMetrics",
     "BatchResult",
     "PlantBatch",
+    "check_backend",
     "default_backend",
+    "default_threads",
     "discretize_batch",
     "simulate_batch",
 ]
@@ -64,8 +65,8 @@ __all__ = [
 #: Kernels of :func:`simulate_batch`.
 BACKENDS: tuple[str, ...] = ("numba", "numpy")
 
-#: Per-variant metrics of :class:`BatchMetrics`, in the order of its array form.
-METRIC_NAMES: tuple[str, ...] = kern.METRIC_NAMES
+#: Per-variant metrics of :class:`BatchMetrics`.
+METRIC_NAMES: tuple[str, ...] = (*_STEP_METRICS, "diverged", "divergence_time")
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -75,20 +76,22 @@ _MAX_KEPT = 10_000
 
 def default_backend() -> str:
     """``'numba'`` if numba is installed, else ``'numpy'``."""
-    return "numba" if _kernel_numba.numba_available() else "numpy"
+    return "numba" if numba_available() else "numpy"
 
 
-def _check_backend(backend: str) -> str:
+def check_backend(backend: str) -> str:
+    """The kernel ``backend`` names (``'auto'``: :func:`default_backend`), checked."""
     if backend == "auto":
         return default_backend()
     if backend not in BACKENDS:
         raise InputError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
-    if backend == "numba" and not _kernel_numba.numba_available():
+    if backend == "numba" and not numba_available():
         raise InputError("backend 'numba' needs the numba package; install it or use 'numpy'")
     return backend
 
 
-def _default_threads() -> int:
+def default_threads() -> int:
+    """The CPUs this process may run on."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not on Linux
@@ -96,11 +99,6 @@ def _default_threads() -> int:
 
 
 # --------------------------------------------------------------------------- plants
-
-
-def _readonly(a: NDArray[Any]) -> NDArray[Any]:
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -153,9 +151,9 @@ class PlantBatch:
             )
         if not 0 <= int(self.output_index) < A.shape[1]:
             raise InputError(f"output_index {self.output_index} is not a state index")
-        object.__setattr__(self, "A", _readonly(A))
-        object.__setattr__(self, "B", _readonly(B))
-        object.__setattr__(self, "input_delay", _readonly(delay))
+        object.__setattr__(self, "A", readonly(A))
+        object.__setattr__(self, "B", readonly(B))
+        object.__setattr__(self, "input_delay", readonly(delay))
         object.__setattr__(self, "output_index", int(self.output_index))
 
     @property
@@ -186,7 +184,7 @@ class PlantBatch:
         """
         if len(plants) == 0:
             raise InputError("give at least one plant")
-        ss = [_as_state_space(p, extra_delay) for p in plants]
+        ss = [as_state_space(p, extra_delay) for p in plants]
         first = ss[0]
         for i, s in enumerate(ss):
             if s.A.shape != first.A.shape or s.output_index != first.output_index:
@@ -208,9 +206,6 @@ class PlantBatch:
         return PlantBatch(
             self.A[idx], self.B[idx], self.input_delay[idx], self.output_index, self.kind
         )
-
-
-# --------------------------------------------------------------------------- discretisation
 
 
 # --------------------------------------------------------------------------- results
@@ -240,7 +235,8 @@ class BatchMetrics:
     divergence_time : ndarray
         When it did [s]; NaN otherwise.
 
-    See :class:`auvdepth.metrics.StepMetrics` for the definitions.
+    See :class:`auvdepth.metrics.StepMetrics` for the definitions (one definition:
+    :func:`auvdepth.simulation.loop.metrics_update`).
     """
 
     rise_time: FloatArray
@@ -253,13 +249,6 @@ class BatchMetrics:
     time_in_saturation: FloatArray
     diverged: NDArray[np.bool_]
     divergence_time: FloatArray
-
-    @classmethod
-    def from_array(cls, values: FloatArray) -> BatchMetrics:
-        """From the (len(METRIC_NAMES), N) array of the kernels."""
-        cols = {name: np.array(values[i]) for i, name in enumerate(METRIC_NAMES)}
-        cols["diverged"] = cols["diverged"] == 1.0
-        return cls(**cols)
 
     @classmethod
     def concatenate(cls, parts: Sequence[BatchMetrics]) -> BatchMetrics:
@@ -341,29 +330,74 @@ class BatchResult:
         return len(self.metrics)
 
 
+# --------------------------------------------------------------------------- kernels
+
+
+def _numpy_lanes(
+    disc: BatchDiscretization,
+    output_index: int,
+    bound: float,
+    c: LoopCoefficients,
+    reference: FloatArray,
+    raw_reference: FloatArray,
+    time: FloatArray,
+    ms: MetricSettings,
+    keep_slot: IntArray,
+    depth: FloatArray,
+    applied: FloatArray,
+    envelope: FloatArray,
+    metrics: FloatArray,
+    samples: IntArray,
+) -> None:
+    """:func:`~auvdepth.simulation.loop.run_lanes` with the law over arrays of variants."""
+    N, n = disc.gamma0.shape
+    K = reference.size
+    steps, nq = disc.delay_steps, c.ob_delay_steps
+    L = int(max(steps.max(), nq)) + 2
+    ring = np.zeros((L, N))
+    lanes = np.arange(N)
+    x = np.zeros((N, n))
+    st = np.zeros((N_CONTROLLER_STATES, N))
+    acc = np.empty((N_ACCUMULATORS, N))
+    metrics_start(acc)
+    alive = np.ones(N, dtype=bool)
+    samples[:] = K
+    kept = np.flatnonzero(keep_slot >= 0)
+    rows = keep_slot[kept]
+    for k in range(K):
+        y = x[:, output_index].copy()
+        _, a = control_step(c, st, y, reference[k])
+        metrics_update(
+            acc, ms, k, time[k], time[k - 1] if k else time[0], y, raw_reference[k] - y, a
+        )
+        if np.any(alive):
+            envelope[0, 0, k] = min(envelope[0, 0, k], float(np.min(y[alive])))
+            envelope[0, 1, k] = max(envelope[0, 1, k], float(np.max(y[alive])))
+        live = alive[kept]
+        depth[rows[live], k] = y[kept[live]]
+        applied[rows[live], k] = a[kept[live]]
+        ring[k % L] = a
+        if k == K - 1:
+            break
+        a0 = np.where(k >= steps, ring[(k - steps) % L, lanes], 0.0)
+        a1 = np.where(k >= steps + 1, ring[(k - steps - 1) % L, lanes], 0.0)
+        if c.observer:
+            z0 = ring[(k - nq) % L] if k >= nq else 0.0
+            z1 = ring[(k - nq - 1) % L] if k >= nq + 1 else 0.0
+            st[6] = c.ob_u_pole * st[6] + c.ob_h0 * z0 + c.ob_h1 * z1
+        xn = np.matmul(disc.phi, x[:, :, None])[:, :, 0] + disc.gamma0 * a0[:, None]
+        xn = xn + disc.gamma1 * a1[:, None]
+        dead = alive & ~(np.sum(xn * xn, axis=1) < bound * bound)
+        samples[dead] = k + 1
+        alive &= ~dead
+        xn[~alive] = 0.0
+        x = xn
+    out = np.empty((len(_STEP_METRICS), N))
+    metrics_finish(acc, ms, K, time[min(ms.step_index, K - 1)], out)
+    metrics[:] = out.T
+
+
 # --------------------------------------------------------------------------- entry
-
-#: Plants with fewer states run in the compiled 4-state SIMD pass, padded.
-_SIMD_STATES = 4
-
-
-def _padded_plants(A: FloatArray, B: FloatArray, n: int) -> tuple[FloatArray, FloatArray]:
-    """A (N, m, m), B (N, m) as plants of ``n`` >= m states, C-contiguous: the extra states
-    have no dynamics and no input (zero rows and columns), so they stay exactly 0 and add
-    exact zeros to every sum (their ZOH is the identity with zero gamma).
-
-    The numba kernel's 4-state pass keeps a group's whole state in registers; the pass for
-    other sizes streams it through memory (IPDT variants with their delays run ~4x faster
-    padded than in that pass).
-    """
-    m = A.shape[1]
-    if m == n:
-        return np.ascontiguousarray(A), np.ascontiguousarray(B)
-    A_n = np.zeros((A.shape[0], n, n))
-    A_n[:, :m, :m] = A
-    B_n = np.zeros((B.shape[0], n))
-    B_n[:, :m] = B
-    return A_n, B_n
 
 
 def simulate_batch(
@@ -376,6 +410,7 @@ def simulate_batch(
     saturation: float | None = DEFAULT_SATURATION,
     rate_limit: float | None = None,
     actuator_time_constant: float = 0.0,
+    limit_on: Literal["command", "state"] = "command",
     derivative_on: Literal["measurement", "error"] = "measurement",
     extra_delay: float = 0.0,
     prefilter_time: float | None = None,
@@ -383,6 +418,7 @@ def simulate_batch(
     anti_windup: Literal["back_calculation", "conditional", "none"] = "back_calculation",
     tracking_time: float | None = None,
     divergence_bound: float | None = None,
+    observer: DisturbanceObserver | None = None,
     keep: Sequence[int] | NDArray[np.int64] = (),
     backend: str = "auto",
     threads: int | None = None,
@@ -395,14 +431,17 @@ def simulate_batch(
         The plant variants (a sequence must share one structure).
     gains : ControllerGains
         Controller of every loop: kp [rad/m], ki [rad/(m s)], kd [rad s/m], Tf [s].
-    t_end, dt, reference, saturation, rate_limit, actuator_time_constant, derivative_on, \
-extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, divergence_bound
+    t_end, dt, reference, saturation, rate_limit, actuator_time_constant, limit_on, \
+derivative_on, extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, \
+divergence_bound, observer
         As for :func:`auvdepth.simulate.simulate` (the same validation and defaults;
         ``extra_delay`` [s] is added to every plant's delay).
     keep : sequence of int
         Variants whose depth and stern-plane series are kept (at most 10 000).
     backend : {'auto', 'numba', 'numpy'}
-        Kernel; ``'auto'`` takes numba when installed.
+        ``'numba'``: :func:`~auvdepth.simulation.loop.run_loop` compiled, one call per
+        variant, threads over blocks of variants; ``'numpy'``: the same law over arrays of
+        variants, the time loop in Python. ``'auto'`` takes numba when installed.
     threads : int, optional
         Threads of the numba kernel (default: the CPUs available); the numpy kernel is
         single-threaded. The result does not depend on it.
@@ -419,9 +458,10 @@ extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, diverg
 
     Notes
     -----
-    Per variant the numbers equal those of :func:`auvdepth.simulate.simulate` with the
-    same settings to rounding (about 1e-15 relative; the tests require 1e-12), except
-    that a diverged variant's metrics are NaN. Disturbances are not supported here.
+    A variant is the loop of :func:`auvdepth.simulate.simulate` with the same settings (the
+    numba kernel runs the same compiled function: the same numbers; the numpy kernel
+    agrees to rounding, the tests require 1e-12), except that a diverged variant's metrics
+    are NaN. Load disturbances are not supported here.
 
     Examples
     --------
@@ -432,7 +472,7 @@ extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, diverg
     (3, [9.25, 9.25, 9.25])
     """
     batch = plants if isinstance(plants, PlantBatch) else PlantBatch.from_plants(plants)
-    setup = _setup_run(
+    setup = setup_run(
         gains,
         t_end=t_end,
         dt=dt,
@@ -447,10 +487,12 @@ extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, diverg
         anti_windup=anti_windup,
         tracking_time=tracking_time,
         divergence_bound=divergence_bound,
+        limit_on=limit_on,
+        observer=None if observer is None else discretize_observer(observer, dt),
     )
-    chosen = _check_backend(backend)
+    chosen = check_backend(backend)
     if threads is None:
-        threads = _default_threads() if chosen == "numba" else 1
+        threads = default_threads() if chosen == "numba" else 1
     elif isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
         raise InputError(f"threads must be a positive integer, got {threads!r}")
     N = batch.size
@@ -463,63 +505,44 @@ extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, diverg
     keep_slot = np.full(N, -1, dtype=np.int64)
     keep_slot[keep_idx] = np.arange(keep_idx.size)
 
-    delay = batch.input_delay + setup.extra_delay
-    steps, frac, h_late = _split_delays(N, delay, setup.dt)
+    disc = discretize_batch(batch.A, batch.B, setup.dt, batch.input_delay + setup.extra_delay)
     time = setup.time
     K = time.size
-    c = setup.coeffs
-    sat = c.saturation
-    t_tol = GRID_TOLERANCE * (time[1] - time[0]) if K > 1 else 0.0
+    t_tol = GRID_TOLERANCE * setup.dt
     step_index = min(int(np.searchsorted(time, setup.commands[-1][0] - t_tol)), K - 1)
-    cf = np.zeros(kern.N_CF)
-    cf[kern.CF_DT] = setup.dt
-    cf[kern.CF_KP] = c.kp
-    cf[kern.CF_KI_DT] = c.ki_dt
-    cf[kern.CF_ALPHA] = c.d_alpha
-    cf[kern.CF_D_GAIN] = c.d_gain
-    cf[kern.CF_AW_GAIN] = c.tracking_gain
-    cf[kern.CF_SAT] = sat
-    cf[kern.CF_BAND] = c.rate_band
-    cf[kern.CF_BETA] = c.beta
-    cf[kern.CF_BOUND2] = setup.divergence_bound**2
-    cf[kern.CF_FINAL] = setup.raw_reference[-1]
-    cf[kern.CF_SETTLE_BAND] = 0.02
-    cf[kern.CF_SAT_THRESHOLD] = sat * (1.0 - 1e-9) if math.isfinite(sat) else math.inf
-    ci = np.zeros(kern.N_CI, dtype=np.int64)
-    ci[kern.CI_OUTPUT] = batch.output_index
-    ci[kern.CI_ON_ERROR] = int(c.derivative_on_error)
-    ci[kern.CI_ANTI_WINDUP] = kern.ANTI_WINDUP_CODES[c.anti_windup]
-    ci[kern.CI_STEP_INDEX] = step_index
-    ci[kern.CI_SATURATED] = int(math.isfinite(sat))
-
-    n = batch.A.shape[1]
-    if chosen == "numpy":
-        disc = _discretize_split(batch.A, batch.B, setup.dt, steps, frac, h_late)
-        phi = np.ascontiguousarray(np.moveaxis(disc.phi, 0, 2))
-        g0 = np.ascontiguousarray(disc.gamma0.T)
-        g1 = np.ascontiguousarray(disc.gamma1.T)
-    else:  # discretised by the kernel threads (_run_numba)
-        n = max(n, _SIMD_STATES)  # smaller plants padded (_padded_plants)
-        phi = np.empty((n, n, N))
-        g0 = np.empty((n, N))
-        g1 = np.empty((n, N))
-    metrics = np.empty((kern.N_METRICS, N))
-    # one allocation for both (4x faster to fill when large: transparent huge pages)
+    sat = setup.coeffs.saturation
+    threshold = sat * (1.0 - 1e-9) if math.isfinite(sat) else math.inf
+    ms = MetricSettings(step_index, math.nan, float(setup.raw_reference[-1]), 0.02, threshold)
+    metrics = np.empty((N, len(_STEP_METRICS)))
+    samples = np.empty(N, dtype=np.int64)
     depth, stern = np.full((2, keep_idx.size, K), np.nan)
-    env_min = np.full(K, np.inf)
-    env_max = np.full(K, -np.inf)
-    args = (phi, g0, g1, steps, setup.reference, setup.raw_reference, cf, ci, keep_slot)
-    if chosen == "numpy":
-        kern.run_numpy(*args, metrics, depth, stern, env_min, env_max)
-    else:
-        h_early = frac * setup.dt  # 0 without a split sample
-        zoh = (*_padded_plants(batch.A, batch.B, n), h_late, h_early)
-        _run_numba(args, zoh, N, int(threads), metrics, depth, stern, env_min, env_max)
-    with np.errstate(invalid="ignore"):
-        env_min[~np.isfinite(env_min)] = np.nan
-        env_max[~np.isfinite(env_max)] = np.nan
+    blocks = 1 if chosen == "numpy" else min(N, 8 * int(threads))
+    envelope = np.empty((blocks, 2, K))
+    envelope[:, 0], envelope[:, 1] = np.inf, -np.inf
+    args = (
+        setup.coeffs, setup.reference, setup.raw_reference, time, ms, keep_slot, depth, stern,
+        envelope, metrics, samples,
+    )  # fmt: skip
+    with np.errstate(all="ignore"):  # diverged lanes give inf and nan until they stop
+        if chosen == "numpy":
+            _numpy_lanes(disc, batch.output_index, setup.divergence_bound, *args)
+        else:
+            import numba
+
+            numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
+            run_lanes_compiled(  # type: ignore[misc]
+                disc.phi, disc.gamma0, disc.gamma1, disc.delay_steps, disc.delay_fraction,
+                batch.output_index, setup.divergence_bound, setup.dt, *args,
+            )  # fmt: skip
+    diverged = samples < K
+    metrics[diverged] = np.nan
+    env_min = envelope[:, 0].min(axis=0)
+    env_max = envelope[:, 1].max(axis=0)
+    env_min[~np.isfinite(env_min)] = np.nan
+    env_max[~np.isfinite(env_max)] = np.nan
+    cols = {name: metrics[:, i].copy() for i, name in enumerate(_STEP_METRICS)}
     messages = list(setup.messages)
-    n_frac = int(np.count_nonzero(frac > 0.0))
+    n_frac = int(np.count_nonzero(disc.delay_fraction > 0.0))
     if n_frac:
         messages.append(
             f"{n_frac} of {N} variants have a fractional input delay in samples; "
@@ -529,7 +552,11 @@ extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, diverg
         time=time,
         reference=setup.raw_reference,
         filtered_reference=setup.reference,
-        metrics=BatchMetrics.from_array(metrics),
+        metrics=BatchMetrics(
+            **cols,
+            diverged=diverged,
+            divergence_time=np.where(diverged, samples * setup.dt, np.nan),
+        ),
         kept=keep_idx,
         depth=depth,
         stern_plane=stern,

@@ -1,0 +1,86 @@
+"""Optional numba compilation of plain Python functions.
+
+numba is an optional dependency (``auvdepth[fast]``). Functions marked :func:`jitable` stay
+ordinary Python functions; when numba is installed they can also be called from compiled
+code, so one definition serves the interpreted and the compiled path. :func:`compiled`
+gives the compiled version of a driver (``None`` without numba).
+
+numba's on-disk cache (``cache=True``) checks only the source file of the compiled driver,
+not the files of the jitable functions it calls. Set ``NUMBA_CACHE_DIR`` to a fresh folder
+(the test suite does) or delete the ``__pycache__/*.nb*`` files after editing a jitable
+function in another module; ``AUVDEPTH_NUMBA_CACHE=0`` disables the cache.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numpy as np
+
+__all__ = ["compiled", "jitable", "numba_available", "prange", "python_only", "select"]
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+numba: Any
+try:
+    import numba
+    from numba.extending import overload, register_jitable
+except ImportError:  # pragma: no cover - exercised in the no-numba test environment
+    numba = None
+
+#: ``numba.prange`` (threads in a compiled function), ``range`` without numba.
+prange: Any = range if numba is None else numba.prange
+
+
+def numba_available() -> bool:
+    """True if numba is installed (and not disabled by ``AUVDEPTH_NUMBA=0``)."""
+    return numba is not None and os.environ.get("AUVDEPTH_NUMBA", "1") != "0"
+
+
+def jitable(fn: F) -> F:
+    """Mark ``fn`` callable from compiled code; it stays the same Python function."""
+    if numba is not None:
+        register_jitable(fn)
+    return fn
+
+
+def select(cond: Any, a: Any, b: Any) -> Any:
+    """``a`` where ``cond`` else ``b``: ``np.where`` for arrays, a conditional for scalars
+    (compiled code gets the scalar conditional too, as a float rather than a 0-d array)."""
+    if isinstance(cond, (bool, np.bool_)):
+        return a if cond else b
+    return np.where(cond, a, b)
+
+
+if numba is not None:
+
+    @overload(select)
+    def _select(cond, a, b):  # type: ignore[no-untyped-def]  # numba compares the signatures
+        if isinstance(cond, numba.types.Boolean):
+            return lambda cond, a, b: a if cond else b
+        return lambda cond, a, b: np.where(cond, a, b)
+
+
+def python_only(fn: F) -> F:
+    """Mark ``fn`` as a Python-only call: in compiled code it compiles to a no-op.
+
+    For hooks that only the interpreted path uses (a reference integrator written with
+    scipy); the compiled path is never given one.
+    """
+    if numba is not None:
+
+        @overload(fn)
+        def _noop(*args):  # type: ignore[no-untyped-def]  # numba compares the signatures
+            return lambda *args: None
+
+    return fn
+
+
+def compiled(fn: F, parallel: bool = False) -> F | None:
+    """The numba-compiled ``fn`` (lazy: compiled on the first call), or None without numba."""
+    if numba is None:
+        return None
+    cache = os.environ.get("AUVDEPTH_NUMBA_CACHE", "1") != "0"
+    return numba.njit(cache=cache, nogil=True, parallel=parallel)(fn)

@@ -1,0 +1,1 @@
+"""Simulators of the sampled-data depth loop: the one loop law, its plants and batches."""

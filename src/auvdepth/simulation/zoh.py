@@ -1,0 +1,257 @@
+"""Exact zero-order-hold (ZOH) discretisation of delayed linear plants, one or many at once.
+
+x' = A x + B u(t - delay), with u held over [t_k, t_k + dt) and delay = (n + f) dt,
+0 <= f < 1:
+
+    x_{k+1} = phi x_k + gamma0 u_{k-n} + gamma1 u_{k-n-1}     (gamma1 = 0 when f = 0).
+
+With f > 0 the delayed input switches from u_{k-n-1} to u_{k-n} at t_k + f dt, and the step
+integral splits in two (the modified z-transform; Åström & Wittenmark, *Computer-Controlled
+Systems*, 3rd ed., ch. 2, sampling of systems with time delay):
+
+    gamma0 = int_0^{(1-f) dt} e^{As} ds B,    gamma1 = e^{A (1-f) dt} int_0^{f dt} e^{As} ds B.
+
+Both are exact for a piecewise-constant input. The exponentials come from
+``scipy.linalg.expm`` of the augmented matrix [[A h, B h], [0, 0]], stacked over plants (each
+plant's result is the one expm gives it alone).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validation import non_negative, positive
+from ..errors import InputError, ModelError
+
+__all__ = [
+    "GRID_TOLERANCE",
+    "BatchDiscretization",
+    "DelayedZOH",
+    "discretize_batch",
+    "discretize_delayed_zoh",
+    "load_increments",
+    "split_delay",
+]
+
+#: A delay or a time is taken to lie on the sample grid when it is within this fraction
+#: of a sample of a grid point [-].
+GRID_TOLERANCE: float = 1e-9
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class BatchDiscretization:
+    """Exact ZOH discretisations of N plants (see the module docstring).
+
+    Attributes
+    ----------
+    phi : ndarray, shape (N, n, n)
+        e^{A_i dt} [-].
+    gamma0, gamma1 : ndarray, shape (N, n)
+        Input vectors of u_{k-n_i} and u_{k-n_i-1} [state unit / input unit].
+    delay_steps : ndarray of int, shape (N,)
+        Whole samples n_i of each delay [-].
+    delay_fraction : ndarray, shape (N,)
+        Fractional part f_i of each delay in samples [-].
+    dt : float
+        Sample time [s].
+    """
+
+    phi: FloatArray
+    gamma0: FloatArray
+    gamma1: FloatArray
+    delay_steps: IntArray
+    delay_fraction: FloatArray
+    dt: float
+
+
+@dataclass(frozen=True)
+class DelayedZOH:
+    """Exact ZOH discretisation of one plant x' = A x + B u(t - delay).
+
+    Attributes
+    ----------
+    phi : ndarray, shape (nx, nx)
+        e^{A dt} [-].
+    gamma0, gamma1 : ndarray, shape (nx,)
+        Input vectors of the two held input values acting inside one step.
+    delay_steps : int
+        n, whole samples of delay [-].
+    delay_fraction : float
+        f, the fractional part of the delay in samples [-].
+    dt : float
+        Sample time [s].
+    """
+
+    phi: FloatArray
+    gamma0: FloatArray
+    gamma1: FloatArray
+    delay_steps: int
+    delay_fraction: float
+    dt: float
+
+    @property
+    def delay(self) -> float:
+        """The represented delay (n + f) dt [s]."""
+        return (self.delay_steps + self.delay_fraction) * self.dt
+
+
+def split_delay(delay: ArrayLike, dt: float) -> tuple[IntArray, FloatArray]:
+    """delay = (n + f) dt: (n, f), with f = 0 within GRID_TOLERANCE of a grid point."""
+    ratio = np.asarray(delay, dtype=float) / dt
+    near = np.round(ratio)
+    on_grid = np.abs(ratio - near) <= GRID_TOLERANCE * np.maximum(1.0, ratio)
+    steps = np.where(on_grid, near, np.floor(ratio)).astype(np.int64)
+    return steps, np.where(on_grid, 0.0, ratio - np.floor(ratio))
+
+
+def _zoh(A: FloatArray, B: FloatArray, h: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(e^{A_i h_i}, int_0^{h_i} e^{A_i s} ds B_i) from one exponential per plant."""
+    from scipy.linalg import expm
+
+    N, n, _ = A.shape
+    m = np.zeros((N, n + 1, n + 1))
+    m[:, :n, :n] = A * h[:, None, None]
+    m[:, :n, n] = B * h[:, None]
+    e = expm(m) if N else m
+    return e[:, :n, :n], e[:, :n, n]
+
+
+def discretize_batch(
+    A: ArrayLike, B: ArrayLike, dt: float, delay: ArrayLike = 0.0
+) -> BatchDiscretization:
+    """Exact ZOH discretisation of N delayed linear plants.
+
+    Parameters
+    ----------
+    A : array_like, shape (N, n, n)
+        State matrices [1/s].
+    B : array_like, shape (N, n)
+        Input vectors [state unit / (s input unit)].
+    dt : float
+        Sample time [s], > 0.
+    delay : array_like, shape (N,) or float
+        Input delays [s], >= 0; need not be multiples of ``dt``.
+
+    Returns
+    -------
+    BatchDiscretization
+
+    Examples
+    --------
+    >>> d = discretize_batch([[[0.0]]] * 2, [[1.47]] * 2, dt=0.2, delay=[0.4, 0.5])
+    >>> d.delay_steps.tolist(), [round(float(f), 12) for f in d.delay_fraction]
+    ([2, 2], [0.0, 0.5])
+    """
+    A_ = np.asarray(A, dtype=float)
+    B_ = np.asarray(B, dtype=float)
+    if A_.ndim != 3 or A_.shape[1] != A_.shape[2] or B_.shape != A_.shape[:2]:
+        raise ModelError(f"A must be (N, n, n) and B (N, n), got {A_.shape} and {B_.shape}")
+    if not (np.all(np.isfinite(A_)) and np.all(np.isfinite(B_))):
+        raise ModelError("A and B must be finite")
+    dt = positive("dt", dt, "the sample time must be a positive number of seconds")
+    d = np.broadcast_to(np.asarray(delay, dtype=float), A_.shape[:1])
+    if np.any(~np.isfinite(d)) or np.any(d < 0.0):
+        raise InputError("delays must be finite and >= 0 s (a negative delay is non-causal)")
+    steps, frac = split_delay(d, dt)
+    split = frac > 0.0
+    phi, gamma0 = _zoh(A_, B_, np.where(split, (1.0 - frac) * dt, dt))
+    gamma1 = np.zeros_like(gamma0)
+    if np.any(split):  # the sample's early part, then the late one
+        phi_early, g_early = _zoh(A_[split], B_[split], frac[split] * dt)
+        late = phi[split]
+        phi[split] = np.matmul(late, phi_early)
+        gamma1[split] = np.matmul(late, g_early[:, :, None])[:, :, 0]
+    return BatchDiscretization(phi, gamma0, gamma1, steps, frac, dt)
+
+
+def discretize_delayed_zoh(
+    A: ArrayLike, B: ArrayLike, dt: float, delay: float = 0.0
+) -> DelayedZOH:
+    """Exact discretisation of one delayed linear plant driven by a zero-order hold.
+
+    Parameters
+    ----------
+    A : array_like, shape (nx, nx)
+        State matrix [1/s].
+    B : array_like, shape (nx,)
+        Input vector [state unit / (s input unit)].
+    dt : float
+        Sample time [s], > 0.
+    delay : float
+        Input delay [s], >= 0. Need not be a multiple of ``dt``.
+
+    Returns
+    -------
+    DelayedZOH
+
+    Examples
+    --------
+    >>> d = discretize_delayed_zoh([[0.0]], [1.47], dt=0.2, delay=0.5)
+    >>> d.delay_steps, round(d.delay_fraction, 12)
+    (2, 0.5)
+    >>> float(d.gamma0[0] + d.gamma1[0])  # K dt for an integrator
+    0.294
+    """
+    A_ = np.atleast_2d(np.asarray(A, dtype=float))
+    B_ = np.asarray(B, dtype=float).reshape(-1)
+    if A_.shape != (B_.size, B_.size):
+        raise ModelError(f"A must be square and match B, got A {A_.shape} and B {B_.shape}")
+    delay = non_negative("delay", delay, "a negative delay is non-causal")
+    b = discretize_batch(A_[None], B_[None], dt, delay)
+    return DelayedZOH(
+        b.phi[0], b.gamma0[0], b.gamma1[0], int(b.delay_steps[0]), float(b.delay_fraction[0]), dt
+    )
+
+
+def _ramp_response(A: FloatArray, B: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
+    """Forced response over [0, h] from x = 0 to u(s) = m + rho s: x(h) = g_m m + g_rho rho."""
+    from scipy.linalg import expm
+
+    nx = A.shape[0]
+    m = np.zeros((nx + 2, nx + 2))
+    m[:nx, :nx] = A * h
+    m[:nx, nx] = B * h
+    m[nx, nx + 1] = h
+    e = expm(m)
+    return e[:nx, nx], e[:nx, nx + 1]
+
+
+def load_increments(
+    A: FloatArray,
+    B: FloatArray,
+    dt: float,
+    delay: float,
+    n_steps: int,
+    start_time: float,
+    magnitude: float,
+    ramp_rate: float,
+) -> FloatArray:
+    """Exact per-step forced response of a delayed load, shape (n_steps, nx).
+
+    The load magnitude + ramp_rate (t - start_time) [input unit] acts from ``start_time``
+    [s] (zero before), through the input delay [s]; row k is its contribution to x_{k+1}.
+    """
+    delta = np.zeros((n_steps, A.shape[0]))
+    t_on = start_time + delay  # the load reaches the rational plant here
+    steps, frac = split_delay(t_on, dt)
+    j, f = int(steps), float(frac)
+    if j >= n_steps:
+        return delta
+    if f > 0.0:  # onset inside step j: only the part after the onset contributes
+        g_m, g_rho = _ramp_response(A, B, (1.0 - f) * dt)
+        delta[j] = g_m * magnitude + g_rho * ramp_rate
+        j += 1
+    if j < n_steps:
+        g_m, g_rho = _ramp_response(A, B, dt)
+        start_values = magnitude + ramp_rate * (np.arange(j, n_steps) * dt - t_on)
+        delta[j:] = np.outer(start_values, g_m) + g_rho * ramp_rate
+    if not math.isfinite(float(np.max(np.abs(delta)))):
+        raise InputError("the load's response overflows; give a smaller load or a shorter run")
+    return delta
