@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import json
 import math
+import sys
+from functools import reduce
+from pathlib import Path
 
 import control as ct
 import numpy as np
@@ -25,6 +28,12 @@ from auvdepth.frequency import (
     loop_frequency_response,
     stability_margins,
 )
+from auvdepth.interop import from_control
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 PAPER = IPDTModel(gain=1.47, dead_time=0.5)
 #: Kadam & Tiwari eq. (15) as printed, depth [m] / stern plane [rad]
@@ -516,3 +525,237 @@ def test_property_pd_gain_margin_below_neutral_bound(K, d, b):
     for a in (0.01, 0.5, 1.5):
         m = stability_margins(ControllerGains(kp=a / (K * d), kd=b / K), IPDTModel(K, d))
         assert m.gain_margin < 1.0 / b * (1 + 1e-12)
+
+
+# ----------------------------------------------------- python-control's conventions, w = 0
+
+
+def test_zero_frequency_phase_crossover_follows_python_control():
+    # Kp = 2 on 1/(s - 1): L(0) = -2 is on the negative real axis, so w = 0 is a phase
+    # crossover with GM = 1/|L(0)| = 0.5 (python-control's convention); the closed loop
+    # s + 1 is stable and unstable for Kp < 1, i.e. gain reductions by more than 0.5.
+    # PM: |L| = 2/sqrt(1 + w^2) = 1 at w = sqrt(3), arg L = -180 + atan(sqrt 3) = -120 deg.
+    c, p = ControllerGains(kp=2.0), TransferFunctionModel([1.0], [1.0, -1.0])
+    m = stability_margins(c, p)
+    assert m.gain_margin == 0.5 and m.phase_crossover_frequency == 0.0
+    assert m.all_phase_crossovers == (0.0,)
+    assert m.phase_margin_deg == pytest.approx(60.0, rel=1e-14)
+    assert m.gain_crossover_frequency == pytest.approx(math.sqrt(3.0), rel=1e-14)
+    assert m.stable and m.unstable_closed_loop_poles == 0
+    assert any("conditionally stable" in s for s in m.messages)
+    assert any("at w = 0" in s for s in m.messages)
+    gm, pm, _, wpc, wgc, _ = ct.stability_margins(ct.tf([2.0], [1.0, -1.0]))
+    assert (m.gain_margin, m.phase_crossover_frequency) == (gm, wpc)
+    assert m.phase_margin_deg == pytest.approx(pm, rel=1e-14)
+    assert m.gain_crossover_frequency == pytest.approx(wgc, rel=1e-14)
+
+
+def test_zero_frequency_crossover_with_delay_against_pade():
+    # Kp = -0.5 on e^{-s}/(s + 1): L(0) = -0.5 whatever the delay, GM = 2 at w = 0; at
+    # w > 0 |L| = 0.5/sqrt(1 + w^2) < 0.5, so every other crossover has GM > 2. The
+    # closed loop s + 1 - 0.5 e^{-s} is stable (|L| < 1 everywhere: small-gain theorem),
+    # Ms = 1/|1 + L(0)| = 2 at w = 0 (|1 + L| >= 1 - |L| > 0.5 beyond).
+    c, p = ControllerGains(kp=-0.5), TransferFunctionModel([1.0], [1.0, 1.0], input_delay=1.0)
+    m = stability_margins(c, p)
+    assert m.gain_margin == 2.0 and m.phase_crossover_frequency == 0.0
+    assert m.all_phase_crossovers[0] == 0.0 and len(m.all_phase_crossovers) > 1
+    assert m.stable and m.unstable_closed_loop_poles == 0
+    assert m.max_sensitivity == 2.0 and m.max_sensitivity_frequency == 0.0
+    assert math.isinf(m.phase_margin)
+    gm, _, _, wpc, _, _ = ct.stability_margins(pade_loop(c, p, 10))
+    assert m.gain_margin == pytest.approx(gm, rel=1e-12) and wpc == 0.0
+    poles = ct.feedback(pade_loop(c, p, 20), 1).poles()
+    assert np.all(poles.real < 0)
+
+
+def test_zero_frequency_marginal_loop_is_not_stable():
+    # Kp = -1 on 1/(s + 1): L(0) = -1, a closed-loop root at s = 0 (1 + L = s/(s + 1))
+    for delay in (0.0, 0.5):
+        m = stability_margins(
+            ControllerGains(kp=-1.0), TransferFunctionModel([1.0], [1.0, 1.0], input_delay=delay)
+        )
+        assert m.gain_margin == 1.0 and m.phase_crossover_frequency == 0.0
+        assert not m.stable and math.isinf(m.max_sensitivity)
+
+
+def test_max_sensitivity_supremum_at_zero_frequency():
+    # L = 2 s/(s + 1): |1 + L|^2 = (1 + 9 w^2)/(1 + w^2) >= 1 with equality only at w = 0:
+    # Ms = 1 at w = 0 exactly (python-control's sm, interior minima only, has none)
+    m = stability_margins(ControllerGains(kp=2.0), TransferFunctionModel([1.0, 0.0], [1.0, 1.0]))
+    assert m.max_sensitivity == 1.0 and m.max_sensitivity_frequency == 0.0
+    # L(0) = 0 (zero at the origin) is not listed as a phase crossover: GM = inf there
+    assert m.all_phase_crossovers == () and math.isinf(m.gain_margin)
+
+
+def test_positive_static_gain_is_not_a_phase_crossover():
+    # 1/(s + 1)^3 with Kp = 0.8: L(0) = 0.8 > 0 (right of the origin), only w = sqrt(3)
+    m = stability_margins(ControllerGains(kp=0.8), TransferFunctionModel([1.0], [1, 3, 3, 1]))
+    assert m.all_phase_crossovers == pytest.approx((math.sqrt(3.0),), rel=1e-14)
+    assert m.gain_margin == pytest.approx(8.0 / 0.8, rel=1e-14)
+
+
+def test_margins_repr_names_the_phase_margin_in_degrees():
+    m = stability_margins(ControllerGains(kp=0.2236, kd=0.3401), PAPER)
+    text = repr(m)
+    assert text.startswith("Margins(gain_margin=")
+    assert f"phase_margin_deg={m.phase_margin_deg!r}" in text
+    assert "phase_margin=" not in text and "np.float64" not in text
+    assert str(m) == text
+    assert m.phase_margin == pytest.approx(math.radians(m.phase_margin_deg))  # field: rad
+
+
+# ------------------------------ python-control 0.10.2 control/tests/margin_test.py, ported
+
+REFERENCE = Path(__file__).parent / "reference" / "python_control_margin_test.toml"
+PC_CASES = tomllib.loads(REFERENCE.read_text(encoding="utf-8"))
+
+
+def _pc_system(case):
+    """The python-control system of a reference case (built as margin_test.py does)."""
+    if "A" in case:
+        return ct.ss(case["A"], case["B"], case["C"], case["D"])
+    num = reduce(np.polymul, case["num_factors"], np.array([case.get("gain", 1.0)]))
+    den = reduce(np.polymul, case["den_factors"], np.array([1.0]))
+    return ct.tf(num, den)
+
+
+def _loop_at(plant, k, w):
+    """L(jw) = k P(jw), w >= 0 (w = 0 included: evaluated on the polynomials)."""
+    s = 1j * np.asarray(w, dtype=float)
+    return k * np.polyval(plant.num, s) / np.polyval(plant.den, s)
+
+
+def _pm_deg(lw):
+    """python-control's phase margin of L(j w_gc): mod(arg L, 360 deg) - 180 deg."""
+    return np.remainder(np.angle(lw, deg=True), 360.0) - 180.0
+
+
+def _tsys_id(case):
+    return case["name"][:40]
+
+
+def _assert_all_margins(m, plant, k, case, **tol):
+    """Every crossing of python-control's returnall lists: phase crossovers (w = 0
+    included) with 1/|L| there, gain crossovers with their phase margins; interior
+    minima of |1 + L|: the smallest is 1/Ms where Ms is interior."""
+    np.testing.assert_allclose(m.all_phase_crossovers, case["all_wpc"], **tol)
+    gms = 1.0 / np.abs(_loop_at(plant, k, m.all_phase_crossovers))
+    np.testing.assert_allclose(gms, case["all_gm"], **tol)
+    np.testing.assert_allclose(m.all_gain_crossovers, case["all_wgc"], **tol)
+    pms = _pm_deg(_loop_at(plant, k, m.all_gain_crossovers))
+    np.testing.assert_allclose(pms, case["all_pm"], **tol)
+    if case["all_sm"]:
+        i = int(np.argmin(case["all_sm"]))
+        np.testing.assert_allclose(1.0 / m.max_sensitivity, case["all_sm"][i], **tol)
+        np.testing.assert_allclose(m.max_sensitivity_frequency, case["all_wms"][i], **tol)
+
+
+#: Ms where python-control's sm is inf (no interior minimum of |1 + L|): the supremum is
+#: approached as w -> inf. Closed forms of |1 + L(jw)|^2 - 1 (or - 16) > 0 that -> 0.
+MS_AT_INFINITY = {
+    # 1 + L = (s^2 + 3 s + 5)/(s^2 + 2 s + 3): |num|^2 - |den|^2 = w^2 + 16 > 0
+    "tf([1, 2], [1, 2, 3])": 1.0,
+    # G = (s - 18)/(s^2 - 3 s - 10): |s^2 - 2 s - 28|^2 - |s^2 - 3 s - 10|^2 = 31 w^2 + 684
+    "ss([[1, 4], [3, 2]], [[1], [-4]], [[1, 0]], [[0]])": 1.0,
+    # 1 + L = (s + 2)/(s + 1): (4 + w^2)/(1 + w^2) > 1
+    "1 / (1 + s)": 1.0,
+    # 1 + L = 4 (s + 8)/(s + 2): 16 (64 + w^2)/(4 + w^2) > 16, so Ms = 1/4
+    "3 (10 + s) / (2 + s)": 0.25,
+}
+
+
+@pytest.mark.parametrize("case", PC_CASES["tsys"], ids=_tsys_id)
+def test_python_control_margin_test_tsys(case):
+    """margin_test.py test_stability_margins: stability_margins(sys) and returnall, with
+    its atol 1.5e-2; gain and phase margins and crossovers also equal python-control's
+    own result on the same system to 1e-12 (its polynomial method is exact to rounding
+    here: measured agreement 4e-15)."""
+    sys = _pc_system(case)
+    plant = from_control(sys)
+    m = stability_margins(ControllerGains(kp=1.0), plant)
+    gm, pm, sm, wpc, wgc, wms = case["margins"]
+    tol = {"atol": case["atol"], "rtol": 0.0}
+    ours = [
+        m.gain_margin,
+        m.phase_margin_deg,
+        m.phase_crossover_frequency,
+        m.gain_crossover_frequency,
+    ]
+    np.testing.assert_allclose(ours, [gm, pm, wpc, wgc], **tol)
+    live = ct.stability_margins(sys)
+    np.testing.assert_allclose(ours, [live[0], live[1], live[3], live[4]], rtol=1e-12)
+    _assert_all_margins(m, plant, 1.0, case, **tol)
+    if math.isinf(sm):
+        # python-control's sm misses the supremum at w -> inf (see Margins, Notes)
+        assert m.max_sensitivity == pytest.approx(MS_AT_INFINITY[case["name"]], rel=1e-12)
+        assert math.isinf(m.max_sensitivity_frequency)
+    else:
+        assert 1.0 / m.max_sensitivity == pytest.approx(sm, abs=case["atol"])
+        assert m.max_sensitivity_frequency == pytest.approx(wms, abs=case["atol"])
+        assert 1.0 / m.max_sensitivity == pytest.approx(live[2], rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    "case", PC_CASES["zmore_margin"], ids=lambda c: f"{c['system']}-K{c['K']:g}"
+)
+def test_python_control_margin_test_zmore_margin(case):
+    """margin_test.py test_zmore_margin: margin(sys * K) = (gm, pm, wpc, wgc) with its
+    atol; example21 with K = 1 has its gain margin 0.01 = 1/|L(0)| at w = 0."""
+    sys = _pc_system(PC_CASES["systems"][case["system"]])
+    m = stability_margins(ControllerGains(kp=case["K"]), from_control(sys))
+    ours = [
+        m.gain_margin,
+        m.phase_margin_deg,
+        m.phase_crossover_frequency,
+        m.gain_crossover_frequency,
+    ]
+    np.testing.assert_allclose(ours, case["result"], atol=case["atol"], rtol=0.0)
+    gm, pm, _, wpc, wgc, _ = ct.stability_margins(sys * case["K"])
+    np.testing.assert_allclose(ours, [gm, pm, wpc, wgc], rtol=1e-12)
+
+
+@pytest.mark.parametrize("case", PC_CASES["zmore_stability_margins"], ids=lambda c: c["system"])
+def test_python_control_margin_test_zmore_stability_margins(case):
+    """margin_test.py test_zmore_stability_margins: example21, returnall, rtol = atol = 1e-3
+    (the gain margin 179.2931 printed there is 179.406 by python-control 0.10.2 itself and
+    here; both within the tolerance)."""
+    sys = _pc_system(PC_CASES["systems"][case["system"]])
+    plant = from_control(sys)
+    m = stability_margins(ControllerGains(kp=case["K"]), plant)
+    _assert_all_margins(m, plant, case["K"], case, rtol=case["rtol"], atol=case["atol"])
+    assert not m.stable and m.unstable_closed_loop_poles == 2  # ct.feedback: 2 RHP poles
+    assert int(np.sum(ct.feedback(sys * case["K"], 1).poles().real > 0)) == 2
+
+
+@pytest.mark.parametrize("case", PC_CASES["phase_crossover_frequencies"], ids=str)
+def test_python_control_margin_test_phase_crossover_frequencies(case):
+    """margin_test.py test_phase_crossover_frequencies lists every real-axis crossing; the
+    phase crossovers (-180 deg) are those where L(jw) < 0, with GM = 1/|L|; the others
+    (L(0) > 0, or the integrator's L(0) = inf) lie right of the origin."""
+    m = stability_margins(ControllerGains(kp=1.0), TransferFunctionModel(case["num"], case["den"]))
+    gain = np.array(case["gain"])
+    negative = gain < 0.0
+    tol = {"atol": case["atol"], "rtol": 0.0}
+    np.testing.assert_allclose(m.all_phase_crossovers, np.array(case["omega"])[negative], **tol)
+    if np.any(negative):
+        assert m.gain_margin == pytest.approx(1.0 / abs(gain[negative][0]), abs=case["atol"])
+    else:
+        assert math.isinf(m.gain_margin)
+
+
+@pytest.mark.parametrize("case", PC_CASES["mag_phase_omega"], ids=str)
+def test_python_control_margin_test_mag_phase_omega(case):
+    """margin_test.py test_mag_phase_omega: (gm, pm, wpc, wgc) of 15/(s^3 + 6 s^2 + 11 s + 6)
+    by two methods to atol 1.5e-3; here auvdepth against python-control's polynomial
+    method, to that atol and to 1e-12 relative."""
+    sys = ct.tf(case["num"], case["den"])
+    m = stability_margins(ControllerGains(kp=1.0), sys)  # a python-control plant as is
+    gm, pm, _, wpc, wgc, _ = ct.stability_margins(sys)
+    ours = [
+        m.gain_margin,
+        m.phase_margin_deg,
+        m.phase_crossover_frequency,
+        m.gain_crossover_frequency,
+    ]
+    np.testing.assert_allclose(ours, [gm, pm, wpc, wgc], atol=case["atol"], rtol=0.0)
+    np.testing.assert_allclose(ours, [gm, pm, wpc, wgc], rtol=1e-12)

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .controller import ControllerGains
 from .errors import ModelError
 from .ipdt import IPDTModel
 from .transfer import TransferFunctionModel
@@ -97,8 +96,13 @@ class _Loop:
         return self.r1(w) * cmath.exp(-1j * w * self.delay)
 
 
-def _rational_loop(controller: ControllerGains, plant: IPDTModel | TransferFunctionModel) -> _Loop:
-    cn, cd = controller.transfer_function_coefficients()
+def _rational_loop(
+    controller: tuple[NDArray[np.float64], NDArray[np.float64]],
+    plant: IPDTModel | TransferFunctionModel,
+) -> _Loop:
+    """The loop of a controller's (numerator, denominator) and a plant (may be improper:
+    then a ModelError says so)."""
+    cn, cd = controller
     if isinstance(plant, IPDTModel):
         pn, pd, delay = np.array([plant.gain]), np.array([1.0, 0.0]), plant.dead_time
     else:
@@ -120,8 +124,9 @@ def _rational_loop(controller: ControllerGains, plant: IPDTModel | TransferFunct
     rel = den.size - num.size
     if np.any(num) and rel < 0:
         raise ModelError(
-            "the loop transfer function is improper (an ideal derivative on a biproper "
-            "plant); give the controller a derivative_filter_time > 0"
+            "the loop transfer function C(s) P(s) is improper (an ideal derivative on a "
+            "biproper plant); filter the derivative (ControllerGains with "
+            "derivative_filter_time > 0)"
         )
     n0 = _trailing_zeros(den) - (_trailing_zeros(num) if np.any(num) else 0)
     return _Loop(num, den, float(delay), n0, cancel, max(rel, 0))

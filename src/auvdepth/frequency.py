@@ -20,13 +20,21 @@ Stability of the delayed loop uses the Nyquist criterion with the exact delay, c
 the crossings of the real axis left of -1, plus the neutral-type condition
 lim |L(jw)| < 1 when L is biproper and delayed (PD or ideal PID on an IPDT process:
 K*Kd < 1, see Hale & Verduyn Lunel 1993).
+
+The margins follow python-control's ``stability_margins`` where the two overlap (see
+:class:`Margins`): phase crossovers are the w >= 0 where L(jw) is real and negative, w = 0
+included when L(0) is finite and negative; the gain margin is the one whose |log| is
+smallest and the phase margin the one of smallest magnitude. The plant may be one of our
+models or a SISO continuous-time python-control ``TransferFunction`` or ``StateSpace``
+(:func:`auvdepth.interop.as_plant`), the controller :class:`ControllerGains` or a
+python-control system (e.g. ``ControllerGains.to_control()``, improper allowed).
 """
 
 from __future__ import annotations
 
 import cmath
 import math
-from typing import Any, TypeAlias
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -61,10 +69,16 @@ from ._margins import (
 )
 from .controller import ControllerGains
 from .errors import InputError, ModelError  # noqa: F401  (ModelError re-exported)
+from .interop import PlantLike, as_plant, is_control_system, rational_coefficients
 from .ipdt import IPDTModel
-from .transfer import TransferFunctionModel
+from .statespace import LinearModel
+from .transfer import TransferFunctionModel, depth_transfer_function
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = [
+    "ControllerLike",
     "Margins",
     "Plant",
     "closed_loop_stable",
@@ -72,37 +86,48 @@ __all__ = [
     "stability_margins",
 ]
 
-#: Plant types the loop analysis accepts.
-Plant: TypeAlias = IPDTModel | TransferFunctionModel
+#: Plant types the loop analysis accepts (:data:`auvdepth.interop.PlantLike`).
+Plant: TypeAlias = PlantLike
+#: Controller types the loop analysis accepts: our gains or a SISO continuous-time
+#: python-control system (a transfer function may be improper, e.g. an ideal PD).
+ControllerLike: TypeAlias = "ControllerGains | control.TransferFunction | control.StateSpace"
 
 
 # --------------------------------------------------------------------------- validation
 
 
-def _check(controller: Any, plant: Any) -> None:
-    if not isinstance(controller, ControllerGains):
-        raise InputError(f"controller must be a ControllerGains, got {type(controller).__name__}")
-    if not isinstance(plant, (IPDTModel, TransferFunctionModel)):
-        raise InputError(
-            "plant must be an IPDTModel or a TransferFunctionModel, got " + type(plant).__name__
-        )
+def _controller_polynomials(
+    controller: ControllerLike,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    if isinstance(controller, ControllerGains):
+        return controller.transfer_function_coefficients()
+    if is_control_system(controller):
+        return rational_coefficients(controller)
+    raise InputError(
+        "controller must be a ControllerGains or a SISO continuous-time python-control "
+        f"TransferFunction or StateSpace, got {type(controller).__name__}"
+    )
 
 
-def _plant_delay(plant: Plant) -> float:
-    return plant.dead_time if isinstance(plant, IPDTModel) else plant.input_delay
+def _analysed_plant(plant: PlantLike) -> IPDTModel | TransferFunctionModel:
+    """The plant as a rational model with delay (a LinearModel: its depth transfer function)."""
+    p = as_plant(plant)
+    return depth_transfer_function(p) if isinstance(p, LinearModel) else p
 
 
 def loop_frequency_response(
-    controller: ControllerGains, plant: Plant, omega: ArrayLike
+    controller: ControllerLike, plant: PlantLike, omega: ArrayLike
 ) -> NDArray[np.complex128]:
     """Loop frequency response L(jw) = C(jw) P(jw) with the exact delay.
 
     Parameters
     ----------
-    controller : ControllerGains
-        Parallel P/PI/PD/PID gains (optional derivative filter).
-    plant : IPDTModel or TransferFunctionModel
-        The process, its delay included.
+    controller : ControllerGains, control.TransferFunction or control.StateSpace
+        Parallel P/PI/PD/PID gains (optional derivative filter), or any SISO
+        continuous-time python-control controller [rad/m].
+    plant : IPDTModel, TransferFunctionModel, LinearModel or python-control system
+        The process, its delay included (a python-control system has none; a
+        LinearModel's output is its depth, :func:`~auvdepth.transfer.depth_transfer_function`).
     omega : array_like
         Angular frequencies [rad/s], finite and > 0.
 
@@ -122,13 +147,27 @@ def loop_frequency_response(
     >>> L = loop_frequency_response(ControllerGains(kp=1.0), IPDTModel(1.0, 0.0), [1.0])
     >>> complex(L[0])
     -1j
+
+    python-control objects are accepted for both (the delay stays explicit in the
+    plant's model):
+
+    >>> import control
+    >>> L = loop_frequency_response(control.tf([2.0], [1.0]), control.tf([1.0], [1.0, 0.0]), [1.0])
+    >>> complex(L[0])
+    -2j
     """
-    _check(controller, plant)
+    cn, cd = _controller_polynomials(controller)
+    p_model = _analysed_plant(plant)
     w = np.atleast_1d(np.asarray(omega, dtype=float))
     if w.size and (not np.all(np.isfinite(w)) or np.any(w <= 0.0)):
         raise InputError("omega must be finite and > 0 [rad/s]")
-    c = controller.frequency_response(w)
-    p = np.asarray(plant.frequency_response(w), dtype=np.complex128)
+    if isinstance(controller, ControllerGains):
+        c = controller.frequency_response(w)
+    else:
+        s = 1j * w
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c = np.polyval(cn, s) / np.polyval(cd, s)
+    p = np.asarray(p_model.frequency_response(w), dtype=np.complex128)
     return np.asarray(c * p, dtype=np.complex128)
 
 
@@ -207,16 +246,19 @@ def _ipdt_pd(K: float, d: float, kp: float, kd: float) -> Margins | None:
 
 
 def stability_margins(
-    controller: ControllerGains, plant: Plant, *, method: str = "auto"
+    controller: ControllerLike, plant: PlantLike, *, method: str = "auto"
 ) -> Margins:
     """Gain, phase and delay margins, Ms and the stability verdict, with the exact delay.
 
     Parameters
     ----------
-    controller : ControllerGains
-        Parallel P/PI/PD/PID gains, optional derivative filter.
-    plant : IPDTModel or TransferFunctionModel
-        The process with its delay (a rational model may have poles at the origin).
+    controller : ControllerGains, control.TransferFunction or control.StateSpace
+        Parallel P/PI/PD/PID gains, optional derivative filter, or any SISO
+        continuous-time python-control controller (improper allowed if C P is proper).
+    plant : IPDTModel, TransferFunctionModel, LinearModel or python-control system
+        The process with its delay (a rational model may have poles at the origin; a
+        python-control system has no delay: attach one with
+        :func:`auvdepth.interop.from_control`).
     method : {'auto', 'grid'}
         ``'auto'`` uses closed forms for P/PD on an IPDT model (stable loops) and the grid
         path otherwise; ``'grid'`` forces the general grid-and-``brentq`` path.
@@ -232,39 +274,53 @@ def stability_margins(
     the gain margin is below 1/(K*Kd) for every Kp, and the loop is stable only if
     K*Kd < 1 (neutral delay system).
 
+    Gain and phase margins and their crossovers follow python-control's
+    ``stability_margins`` (w = 0 included); Ms is the true supremum, which python-control's
+    ``sm`` is not always (see :class:`Margins`).
+
     Examples
     --------
     >>> from auvdepth import ControllerGains, IPDTModel
     >>> m = stability_margins(ControllerGains(kp=1.0), IPDTModel(gain=1.0, dead_time=1.0))
     >>> round(m.gain_margin, 12), round(m.phase_margin_deg, 6), m.stable
     (1.570796326795, 32.70422, True)
+
+    A python-control plant; where L(0) is finite and negative, w = 0 is a phase crossover,
+    as in python-control (P = 1/(s - 1), Kp = 2: reducing the gain below half destabilises):
+
+    >>> import control
+    >>> m = stability_margins(ControllerGains(kp=2.0), control.tf([1.0], [1.0, -1.0]))
+    >>> m.gain_margin, m.phase_crossover_frequency, round(m.phase_margin_deg, 9), m.stable
+    (0.5, 0.0, 60.0, True)
     """
-    _check(controller, plant)
+    gains = _controller_polynomials(controller)
+    process = _analysed_plant(plant)
     if method not in ("auto", "grid"):
         raise InputError(f"method must be 'auto' or 'grid', got {method!r}")
     if (
         method == "auto"
-        and isinstance(plant, IPDTModel)
-        and plant.dead_time > 0.0
+        and isinstance(controller, ControllerGains)
+        and isinstance(process, IPDTModel)
+        and process.dead_time > 0.0
         and controller.ki == 0.0
         and controller.derivative_filter_time == 0.0
         and controller.kp > 0.0
         and controller.kd >= 0.0
     ):
-        fast = _ipdt_pd(plant.gain, plant.dead_time, controller.kp, controller.kd)
+        fast = _ipdt_pd(process.gain, process.dead_time, controller.kp, controller.kd)
         if fast is not None:
             return fast
-    return _general(_rational_loop(controller, plant))
+    return _general(_rational_loop(gains, process))
 
 
-def closed_loop_stable(controller: ControllerGains, plant: Plant) -> bool:
+def closed_loop_stable(controller: ControllerLike, plant: PlantLike) -> bool:
     """True if the closed loop with the exact delay is (internally, exponentially) stable.
 
     Parameters
     ----------
-    controller : ControllerGains
-        Controller gains.
-    plant : IPDTModel or TransferFunctionModel
+    controller : ControllerGains, control.TransferFunction or control.StateSpace
+        Controller gains or a SISO continuous-time python-control controller.
+    plant : IPDTModel, TransferFunctionModel, LinearModel or python-control system
         Process with its delay.
 
     Returns
