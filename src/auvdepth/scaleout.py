@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import re
 import socket
 import sys
 import time
@@ -20,7 +21,15 @@ from typing import Any, TypeVar
 
 from .errors import InputError
 
-__all__ = ["dask_client", "execute", "resolve_progress", "stderr_progress"]
+__all__ = [
+    "DASK_TIMEOUT_MAX",
+    "check_dask_address",
+    "check_dask_timeout",
+    "dask_client",
+    "execute",
+    "resolve_progress",
+    "stderr_progress",
+]
 
 Progress = Callable[[int, int], None]
 T = TypeVar("T")
@@ -52,33 +61,88 @@ def resolve_progress(progress: bool | Progress | None) -> Progress | None:
     return stderr_progress() if progress else None
 
 
-def _host_port(address: str) -> tuple[str, int] | None:
-    """(host, port) of a TCP scheduler address; None for other protocols.
+DASK_TIMEOUT_MAX = 3600.0
+"""The longest wait for a Dask scheduler and its workers [s]."""
+
+_ADDRESS_FORMS = "tcp://HOST:PORT, HOST:PORT or 'local'"
+_HOST = re.compile(r"[A-Za-z0-9_.-]+|\[[0-9A-Fa-f:.]+(%[A-Za-z0-9_.-]+)?\]")
+
+
+def check_dask_address(address: object) -> str:
+    """Check a Dask scheduler address before anything is computed; return it.
+
+    Accepted: ``'local'`` (a LocalCluster on loopback), ``tcp://HOST:PORT`` and a bare
+    ``HOST:PORT`` (TCP), with an IPv6 host in brackets (``tcp://[::1]:8786``) and a port
+    1-65535. Other Dask transports (``tls://`` needs certificates, ``inproc://`` only works
+    inside one process, ``ucx://``, ``ws://``) are refused.
+
+    Raises
+    ------
+    InputError
+        Any other value; the message lists the accepted forms.
+    """
+    if address != "local":
+        _host_port(address)
+    return str(address)
+
+
+def check_dask_timeout(timeout: object) -> float:
+    """Check the wait for a Dask scheduler [s]: a number in (0, DASK_TIMEOUT_MAX].
+
+    Raises
+    ------
+    InputError
+        Not a number, not positive, NaN, or more than an hour.
+    """
+    try:
+        value = float(timeout)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        value = math.nan
+    if not 0.0 < value <= DASK_TIMEOUT_MAX:
+        shown = f"{value:g} s" if isinstance(timeout, (int, float)) else repr(timeout)
+        raise InputError(
+            f"--dask-timeout {shown} is out of range; give a number of seconds in "
+            f"(0, {DASK_TIMEOUT_MAX:g}], e.g. 10"
+        )
+    return value
+
+
+def _host_port(address: object) -> tuple[str, int]:
+    """(host, port) of a TCP scheduler address.
 
     Raises
     ------
     InputError
         The address is not ``[tcp://]HOST:PORT``.
     """
-    if address.startswith(("inproc://", "ucx://", "ws://", "wss://", "tls://")):
-        return None
-    text = address.split("://", 1)[1] if "://" in address else address
-    host, _, port = text.rpartition(":")
-    if not host or not port.isdigit():
+    if not isinstance(address, str):
+        raise InputError(f"--dask must be {_ADDRESS_FORMS}, got {address!r}")
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        rest = address
+    elif scheme.lower() != "tcp":
+        why = {
+            "tls": "tls:// needs certificates that this command cannot pass",
+            "inproc": "inproc:// only reaches a scheduler inside this same process",
+        }.get(scheme.lower(), f"the {scheme}:// transport is not supported")
+        raise InputError(f"--dask {address!r}: {why}; give {_ADDRESS_FORMS}")
+    host, _, port = rest.rpartition(":")
+    if (
+        not _HOST.fullmatch(host)
+        or not re.fullmatch(r"[0-9]{1,5}", port)
+        or not 0 < int(port) < 65536
+    ):
         raise InputError(
-            f"Dask scheduler address {address!r} is not HOST:PORT (e.g. tcp://127.0.0.1:8786) "
-            "or 'local'"
+            f"--dask {address!r} is not a scheduler address; give {_ADDRESS_FORMS} "
+            "(a port 1-65535, an IPv6 host in brackets, e.g. tcp://127.0.0.1:8786)"
         )
     return host.strip("[]"), int(port)
 
 
 def _check_reachable(address: str, timeout: float) -> None:
     """Fail fast, with a clear message, if a tcp:// scheduler address refuses connections."""
-    hp = _host_port(address)
-    if hp is None:
-        return
     try:
-        with socket.create_connection(hp, timeout=timeout):
+        with socket.create_connection(_host_port(address), timeout=timeout):
             pass
     except OSError as exc:
         raise InputError(
@@ -107,13 +171,25 @@ def _probe_scheduler(address: str, timeout: float) -> None:
 
     with ThreadPoolExecutor(max_workers=1) as pool:
         try:
-            pool.submit(run).result()
+            info = pool.submit(run).result()
         except (TimeoutError, OSError) as exc:
             raise InputError(
                 f"no Dask scheduler answered at {address} within {timeout:g} s"
                 + (f": {exc}" if str(exc) else "")
                 + "; check the address, or use --dask local"
             ) from None
+        except Exception:  # e.g. an SSH banner read as a frame length of 2.8e18 bytes
+            raise InputError(
+                f"the server at {address} does not speak the Dask protocol (its answer is "
+                "not a Dask message); give the address of a Dask scheduler (default port "
+                "8786), or use --dask local"
+            ) from None
+    kind = info.get("type") if isinstance(info, dict) else None
+    if kind != "Scheduler":
+        raise InputError(
+            f"the server at {address} is {f'a Dask {kind}, not' if kind else 'not'} a Dask "
+            "scheduler; give the scheduler's address (default port 8786), or use --dask local"
+        )
 
 
 @contextlib.contextmanager
@@ -126,8 +202,8 @@ def dask_client(address: str, timeout: float) -> Iterator[Any]:
     least one worker within ``timeout`` s; each failure is an :class:`InputError` saying
     what to do, never a hang.
     """
-    if address != "local":
-        _host_port(address)  # a malformed address is reported before anything else
+    check_dask_address(address)  # a malformed address is reported before anything else
+    timeout = check_dask_timeout(timeout)
     try:
         from distributed import Client, LocalCluster
     except ImportError:
