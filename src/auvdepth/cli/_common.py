@@ -281,16 +281,18 @@ def _fig_format(path: str) -> str:
     return ext
 
 
+def _check_out_folder(out: str | None, force: bool) -> None:
+    """Check an --out folder before the work (see :func:`auvdepth.report.check_output_dir`):
+    not a file or device, not existing without --force, creatable."""
+    if out is None:
+        return
+    from ..report import check_output_dir
+
+    check_output_dir(out, force)
+
+
 def _refuse_existing(out: str) -> None:
-    from pathlib import Path
-
-    from ..errors import OutputError
-
-    if Path(out).exists():
-        raise OutputError(
-            f"output folder {out!r} already exists; use --force to replace it or choose "
-            "another --out"
-        )
+    _check_out_folder(out, force=False)
 
 
 def _ipdt_args(p: argparse.ArgumentParser, what: str) -> None:

@@ -7,15 +7,18 @@ import sys
 from typing import Any
 
 from .._format import dumps
-from ._common import _convention_arg, _json_arg, _out, _refuse_existing, _vehicle_arg
+from ._common import _check_out_folder, _convention_arg, _json_arg, _out, _vehicle_arg
 
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
-    from ..batch import default_backend
     from ..robustness import format_robustness, run_robustness
+    from ..scaleout import check_dask_address, check_dask_timeout
+    from ..simulation.batch import default_backend
 
-    if args.out and not args.force:
-        _refuse_existing(args.out)
+    _check_out_folder(args.out, args.force)  # before the work, not after it
+    check_dask_timeout(args.dask_timeout)
+    if args.dask is not None:
+        check_dask_address(args.dask)
     backend = default_backend() if args.backend == "auto" else args.backend
     if backend == "numpy" and args.samples >= 10_000 and args.backend == "auto":
         sys.stderr.write(
@@ -134,15 +137,17 @@ def register(sub: Any) -> None:
         "--dask",
         default=None,
         metavar="ADDRESS|local",
-        help="run the chunks on a dask.distributed scheduler (tcp://host:port), "
-        "or 'local' for a LocalCluster on loopback; needs auvdepth[distributed]",
+        help="run the chunks on a dask.distributed scheduler: tcp://HOST:PORT or HOST:PORT "
+        "(TCP; other transports such as tls:// are refused), or 'local' for a LocalCluster "
+        "on loopback; needs auvdepth[distributed]",
     )
     p.add_argument(
         "--dask-timeout",
         type=float,
         default=10.0,
         metavar="SECONDS",
-        help="give up on an unreachable scheduler after this long (default 10)",
+        help="give up on an unreachable or silent scheduler after this long, "
+        "0 < SECONDS <= 3600 (default 10)",
     )
     p.add_argument(
         "--out",

@@ -10,10 +10,10 @@ from typing import Any
 
 from .._format import dumps
 from ._common import (
+    _check_out_folder,
     _convention_arg,
     _json_arg,
     _out,
-    _refuse_existing,
     _rule_args,
     _speed_arg,
     _vehicle_arg,
@@ -42,8 +42,7 @@ def _saturation(text: str | None) -> float | None:
 def _cmd_verify(args: argparse.Namespace) -> int:
     from ..verify import run_verification, verify_paper_designs, write_verification
 
-    if args.out and not args.force:
-        _refuse_existing(args.out)  # before the work, not after it
+    _check_out_folder(args.out, args.force)  # before the work, not after it
     start = time.perf_counter()
 
     def say(msg: str) -> None:
