@@ -554,3 +554,176 @@ def test_a_full_disk_while_writing_gives_one_line_and_no_temporary_file(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "No space left on device" in err
     assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------- hostile input
+
+
+@pytest.mark.parametrize(
+    "command", [["reproduce"], ["verify", "--rule", "paper"], ["robustness", "--no-progress"]]
+)
+def test_an_out_folder_that_cannot_be_written_is_refused_before_the_work(
+    capsys, tmp_path, command
+):
+    # one line and no progress line: the computation (7 s for reproduce) never starts
+    regular, fifo = tmp_path / "file", tmp_path / "fifo"
+    regular.write_text("keep")
+    import os
+
+    os.mkfifo(fifo)
+    cases = [
+        ("", "name is empty"),
+        (str(regular), "is a file, not a folder"),
+        (str(fifo), "device, FIFO or socket"),
+        ("/dev/null", "device, FIFO or socket"),
+        (str(regular / "out"), "Not a directory"),
+    ]
+    if os.path.isdir("/proc/self"):
+        cases.append(("/proc/x", "cannot create --out '/proc/x'"))
+    for target, needle in cases:
+        code, out, err = run(capsys, *command, "--out", target)
+        assert code == 2 and err.count("\n") == 1 and needle in err, (target, err)
+        assert out == ""
+    assert regular.read_text() == "keep" and sorted(os.listdir(tmp_path)) == ["fifo", "file"]
+
+
+def test_a_full_disk_while_writing_an_out_folder_is_one_line_and_leaves_nothing(
+    capsys, tmp_path, monkeypatch
+):
+    import errno
+    from pathlib import Path
+
+    def full(real):
+        def write(self, *args, **kwargs):
+            if ".tmp-" in str(self):  # inside the temporary output folder only
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return real(self, *args, **kwargs)
+
+        return write
+
+    # the first writes into the folder: figures/ (before any figure is drawn), the JSON
+    monkeypatch.setattr(Path, "mkdir", full(Path.mkdir))
+    monkeypatch.setattr(Path, "write_text", full(Path.write_text))
+    out = tmp_path / "v"
+    argv = ["verify", "--rule", "paper", "--gain-margin", "2", "--steps", "1", "--t-end", "10"]
+    code, _, err = run(capsys, *argv, "--quiet", "--out", str(out))
+    assert code == 2 and err.count("\n") == 1, err
+    assert "No space left on device" in err and f"'{out}" in err and "free some space" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_unexpected_error_is_one_line_exit_3_and_its_traceback_with_debug(capsys, monkeypatch):
+    import auvdepth.cli.model as model
+
+    def broken(args):
+        return 1 / 0
+
+    monkeypatch.setattr(model, "_cmd_presets", broken)
+    code, out, err = run(capsys, "presets")
+    assert code == 3 and err.count("\n") == 1 and out == ""
+    assert err.startswith("auvdepth presets: unexpected error ZeroDivisionError: division by zero")
+    assert "bug" in err and "--debug" in err and "Traceback" not in err
+    code, _, err = run(capsys, "--debug", "presets")
+    assert code == 3 and "Traceback (most recent call last)" in err and "in broken" in err
+    assert err.splitlines()[-1].startswith("auvdepth presets: unexpected error")
+    assert main(["--help"]) == 0 and "--debug" in capsys.readouterr().out
+
+
+def test_bad_dask_addresses_and_timeouts_are_one_line_before_the_work(capsys):
+    base = ["robustness", "--samples", "8", "--no-progress"]
+    for bad, needle in [
+        (["--dask", "inproc://x"], "inproc:// only reaches"),
+        (["--dask", "tls://127.0.0.1:1"], "tls:// needs certificates"),
+        (["--dask", "ws://127.0.0.1:1"], "ws:// transport is not supported"),
+        (["--dask", "127.0.0.1"], "not a scheduler address"),
+        (["--dask", "tcp://127.0.0.1:99999"], "port 1-65535"),
+        (["--dask", "::1:8786"], "IPv6 host in brackets"),
+        (["--dask", ""], "tcp://HOST:PORT, HOST:PORT or 'local'"),
+        (["--dask-timeout", "1e308"], "(0, 3600]"),
+        (["--dask-timeout", "nan"], "(0, 3600]"),
+        (["--dask-timeout", "0"], "(0, 3600]"),
+    ]:
+        code, _, err = run(capsys, *base, *bad)
+        assert code == 2 and err.count("\n") == 1 and needle in err, (bad, err)
+
+
+def test_a_peer_that_does_not_speak_dask_is_one_line(capsys):
+    # a loopback server that greets like an SSH server: its banner read as a Dask frame
+    # length asked numpy for 2.82 EiB
+    pytest.importorskip("distributed")
+    import socket
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    server.settimeout(0.2)
+    stop = threading.Event()
+
+    def greet():
+        while not stop.is_set():
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                continue
+            with conn:
+                conn.sendall(b"SSH-2.0-OpenSSH_9.6p1 Ubuntu-3ubuntu13\r\n")
+
+    thread = threading.Thread(target=greet, daemon=True)
+    thread.start()
+    address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    try:
+        code, _, err = run(
+            capsys, "robustness", "--samples", "8", "--no-progress", "--dask", address,
+            "--dask-timeout", "3",
+        )  # fmt: skip
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        server.close()
+    assert code == 2 and err.count("\n") == 1 and "does not speak the Dask protocol" in err, err
+
+
+def _signalled_verify(tmp_path, signum, when):
+    """Run `auvdepth verify --out v` and send ``signum`` once ``when(proc)`` is true."""
+    import os
+    import time
+
+    argv = [sys.executable, "-m", "auvdepth", "verify", "--rule", "paper", "--gain-margin"]
+    argv += ["2", "--steps", "1", "--t-end", "20", "--out", "v"]
+    proc = subprocess.Popen(
+        argv, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    deadline = time.monotonic() + 60
+    while not when(proc) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    os.kill(proc.pid, signum)
+    _, err = proc.communicate(timeout=60)
+    return proc.returncode, err
+
+
+@pytest.mark.parametrize(("signame", "status"), [("SIGTERM", 143), ("SIGINT", 130)])
+def test_a_signal_while_writing_exits_128_plus_n_with_one_line_and_no_temporary(
+    tmp_path, signame, status
+):
+    import signal
+
+    def writing(proc):
+        return any(p.name.startswith(".v.tmp-") for p in tmp_path.iterdir())
+
+    code, err = _signalled_verify(tmp_path, getattr(signal, signame), writing)
+    lines = [line for line in err.splitlines() if not line.startswith("[")]  # progress
+    assert code == status and len(lines) == 1, err
+    assert lines[0].startswith("auvdepth verify: ") and "Traceback" not in err
+    assert [p.name for p in tmp_path.iterdir()] == []
+
+
+def test_sigint_during_the_imports_exits_130_without_a_traceback(tmp_path):
+    import signal
+
+    def started(proc):  # the first progress line: scipy and the models are being imported
+        return proc.stderr.readline() != ""
+
+    code, err = _signalled_verify(tmp_path, signal.SIGINT, started)
+    lines = [line for line in err.splitlines() if not line.startswith("[")]  # progress
+    assert code == 130 and lines == ["auvdepth verify: interrupted"], err
