@@ -23,10 +23,18 @@ from numpy.typing import ArrayLike, NDArray
 from ._validation import finite, non_negative, positive
 from .controller import ControllerGains
 from .errors import InputError
-from .simulation.loop import LoopCoefficients, loop_coefficients
-from .simulation.zoh import GRID_TOLERANCE
+from .simulation.loop import ANTI_WINDUP_CODES, LoopCoefficients
+from .simulation.zoh import GRID_TOLERANCE, split_delay
 
-__all__ = ["LoadDisturbance", "Reference", "RunSetup", "command_sequence", "setup_run"]
+__all__ = [
+    "LoadDisturbance",
+    "Reference",
+    "RunSetup",
+    "command_sequence",
+    "load_increments",
+    "loop_coefficients",
+    "setup_run",
+]
 
 _MAX_STEPS = 10_000_000
 
@@ -170,7 +178,115 @@ def reference_samples(
     return raw, filtered
 
 
+def _ramp_response(A: FloatArray, B: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
+    """Forced response over [0, h] from x = 0 to u(s) = m + rho s: x(h) = g_m m + g_rho rho."""
+    from scipy.linalg import expm
+
+    nx = A.shape[0]
+    m = np.zeros((nx + 2, nx + 2))
+    m[:nx, :nx] = A * h
+    m[:nx, nx] = B * h
+    m[nx, nx + 1] = h
+    e = expm(m)
+    return e[:nx, nx], e[:nx, nx + 1]
+
+
+def load_increments(
+    A: FloatArray,
+    B: FloatArray,
+    dt: float,
+    delay: float,
+    n_steps: int,
+    start_time: float,
+    magnitude: float,
+    ramp_rate: float,
+) -> FloatArray:
+    """Exact per-step forced response of a delayed load, shape (n_steps, nx).
+
+    The load magnitude + ramp_rate (t - start_time) [input unit] acts from ``start_time``
+    [s] (zero before), through the input delay [s]; row k is its contribution to x_{k+1}.
+    """
+    delta = np.zeros((n_steps, A.shape[0]))
+    t_on = start_time + delay  # the load reaches the rational plant here
+    steps, frac = split_delay(t_on, dt)
+    j, f = int(steps), float(frac)
+    if j >= n_steps:
+        return delta
+    if f > 0.0:  # onset inside step j: only the part after the onset contributes
+        g_m, g_rho = _ramp_response(A, B, (1.0 - f) * dt)
+        delta[j] = g_m * magnitude + g_rho * ramp_rate
+        j += 1
+    if j < n_steps:
+        g_m, g_rho = _ramp_response(A, B, dt)
+        start_values = magnitude + ramp_rate * (np.arange(j, n_steps) * dt - t_on)
+        delta[j:] = np.outer(start_values, g_m) + g_rho * ramp_rate
+    if not math.isfinite(float(np.max(np.abs(delta)))):
+        raise InputError("the load's response overflows; give a smaller load or a shorter run")
+    return delta
+
+
 # --------------------------------------------------------------------------- settings
+
+
+def loop_coefficients(
+    gains: ControllerGains,
+    dt: float,
+    derivative_on: str = "measurement",
+    saturation: float | None = None,
+    rate_limit: float | None = None,
+    actuator_time_constant: float = 0.0,
+    anti_windup: str = "back_calculation",
+    tracking_time: float | None = None,
+    limit_on: str = "command",
+    observer: Any = None,
+) -> LoopCoefficients:
+    """The discrete coefficients of the law for sample time ``dt`` [s].
+
+    ``saturation`` [rad] and ``rate_limit`` [rad/s] are None for none;
+    ``actuator_time_constant`` [s] is 0 for none; ``limit_on`` is ``'command'`` (the travel
+    limit clips the command before the lag) or ``'state'`` (it clips the actuator's state,
+    as MSS DSRV.py and remus100.py do); ``observer`` is a discretised disturbance observer
+    (:func:`auvdepth.observer_simulation.discretize_observer`) or None.
+    """
+    tf = gains.derivative_filter_time
+    alpha = math.exp(-dt / tf) if tf > 0.0 else 0.0
+    beta = -math.expm1(-dt / actuator_time_constant) if actuator_time_constant > 0.0 else 1.0
+    tracking_gain = 0.0
+    if gains.ki != 0.0 and anti_windup == "back_calculation":
+        if tracking_time is None:
+            if gains.kp <= 0.0:
+                raise InputError(
+                    "give tracking_time [s] for back-calculation anti-windup; the default "
+                    "(Ti = kp/ki, sqrt(Ti Td) with derivative action) needs kp > 0"
+                )
+            ti = abs(gains.kp / gains.ki)
+            tracking_time = math.sqrt(ti * gains.kd / gains.kp) if gains.kd > 0.0 else ti
+        tracking_gain = min(dt / tracking_time, 1.0)
+    on_state = limit_on == "state"
+    band = math.inf if rate_limit is None else rate_limit * dt / (1.0 if on_state else beta)
+    ob = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) if observer is None else observer.coefficients
+    return LoopCoefficients(
+        kp=gains.kp,
+        ki_dt=gains.ki * dt,
+        d_alpha=alpha,
+        d_gain=gains.kd * (1.0 - alpha) / dt,
+        on_error=derivative_on == "error",
+        anti_windup=ANTI_WINDUP_CODES[anti_windup if gains.ki != 0.0 else "none"],
+        tracking_gain=tracking_gain,
+        saturation=math.inf if saturation is None else saturation,
+        rate_band=band,
+        beta=beta,
+        limit_on_state=on_state,
+        observer=observer is not None,
+        ob_y_pole=ob[0],
+        ob_y_prev=ob[1],
+        ob_y_now=ob[2],
+        ob_inv_gain_tc=ob[3],
+        ob_u_pole=ob[4],
+        ob_h0=ob[5],
+        ob_h1=ob[6],
+        ob_delay_steps=0 if observer is None else observer.delay_steps,
+    )
 
 
 @dataclass(frozen=True)

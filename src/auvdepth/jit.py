@@ -19,7 +19,15 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-__all__ = ["compiled", "jitable", "numba_available", "prange", "python_only", "select"]
+__all__ = [
+    "any_nan",
+    "compiled",
+    "jitable",
+    "numba_available",
+    "prange",
+    "python_only",
+    "select",
+]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -63,6 +71,20 @@ if numba is not None:
         return lambda cond, a, b: np.where(cond, a, b)
 
 
+def any_nan(x: Any) -> bool:
+    """True if ``x`` (a float or an array) is or holds a NaN."""
+    return bool(np.any(x != x))
+
+
+if numba is not None:
+
+    @overload(any_nan)
+    def _any_nan(x):  # type: ignore[no-untyped-def]  # numba compares the signatures
+        if isinstance(x, numba.types.Float):
+            return lambda x: x != x
+        return lambda x: np.any(x != x)
+
+
 def python_only(fn: F) -> F:
     """Mark ``fn`` as a Python-only call: in compiled code it compiles to a no-op.
 
@@ -83,4 +105,4 @@ def compiled(fn: F, parallel: bool = False) -> F | None:
     if numba is None:
         return None
     cache = os.environ.get("AUVDEPTH_NUMBA_CACHE", "1") != "0"
-    return numba.njit(cache=cache, nogil=True, parallel=parallel)(fn)
+    return numba.njit(cache=cache, nogil=True, parallel=parallel, error_model="numpy")(fn)

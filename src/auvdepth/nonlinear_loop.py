@@ -256,7 +256,7 @@ def simulate_nonlinear(
             )
         except ModelError as exc:
             messages.append(str(exc))
-    steps, frac = split_delay(setup.extra_delay, setup.dt)
+    steps, frac = (np.asarray(v).item() for v in split_delay(setup.extra_delay, setup.dt))
     load = np.zeros(0)
     if disturbance is not None:
         load = np.array([disturbance.start_time, disturbance.magnitude, disturbance.ramp_rate])
@@ -266,9 +266,9 @@ def simulate_nonlinear(
         label = f"solve_ivp(DOP853, rtol={rtol:g}, atol={atol:g})"
         hook = _ivp_step(model, positive("rtol", rtol), positive("atol", atol))
     plant = DiscretePlant(
-        NONLINEAR if hook is None else EXTERNAL, 3, int(steps), float(frac), setup.dt,
-        np.zeros((4, 4)), np.zeros(4), np.zeros(4), np.zeros((0, 4)), model.coefficients, load,
-        10.0 * model.speed,
+        NONLINEAR if hook is None else EXTERNAL, 3, np.array([steps]), np.array([frac]),
+        setup.dt, np.zeros((0, 0, 1)), np.zeros((0, 1)), np.zeros((0, 1)), np.zeros((0, 4)),
+        model.coefficients[None], load, 10.0 * model.speed,
     )  # fmt: skip
     x, command, applied, diverged, used = run_record(
         plant, setup.coeffs, x0, setup.reference, setup.time, backend, hook
@@ -321,17 +321,17 @@ def _checked_reference(reference: Reference) -> Reference:
     return reference
 
 
-def _ivp_step(model: NonlinearModel, rtol: float, atol: float) -> Callable[..., None]:
+def _ivp_step(model: NonlinearModel, rtol: float, atol: float) -> Callable[..., FloatArray]:
     """The reference integrator of ``method='solve_ivp'``: DOP853 over each sample."""
     from scipy.integrate import solve_ivp
 
     f = model.rhs
 
-    def step(x: FloatArray, xn: FloatArray, d: float, t: float, h: float) -> None:
+    def step(x: FloatArray, d: float, t: float, h: float) -> FloatArray:
         sol = solve_ivp(
             lambda _t, s: f(s[0], s[1], s[2], d), (0.0, h), x, method="DOP853",
             rtol=rtol, atol=atol,
         )  # fmt: skip
-        xn[:] = sol.y[:, -1] if sol.success else np.nan
+        return sol.y[:, -1] if sol.success else np.full(4, np.nan)
 
     return step

@@ -43,7 +43,7 @@ from numpy.typing import NDArray
 
 from .controller import ControllerGains
 from .errors import InputError, ModelError, OutputError
-from .inputs import LoadDisturbance, Reference, setup_run
+from .inputs import LoadDisturbance, Reference, load_increments, setup_run
 from .ipdt import IPDTModel
 from .jit import numba_available
 from .metrics import StepMetrics, flag_saturation, json_number, step_metrics
@@ -56,7 +56,7 @@ from .simulation.loop import (
     run_loop,
     run_loop_compiled,
 )
-from .simulation.zoh import GRID_TOLERANCE, DelayedZOH, discretize_delayed_zoh, load_increments
+from .simulation.zoh import GRID_TOLERANCE, DelayedZOH, discretize_delayed_zoh
 from .statespace import LinearModel
 from .transfer import TransferFunctionModel
 
@@ -312,27 +312,33 @@ def run_record(
     backend: str = "auto",
     hook: Any = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray, bool, str]:
-    """Run the loop and keep its record: (states, command, applied, diverged, backend used)."""
+    """Run the loop of one lane and keep its record: (states, command, applied, diverged,
+    backend used)."""
     n, nx = reference.size, x0.size
-    states, command, applied = np.zeros((n, nx)), np.zeros(n), np.zeros(n)
+    states, command, applied = np.zeros((1, n, nx)), np.zeros((1, n)), np.zeros((1, n))
+    samples = np.zeros(1, dtype=np.int64)
     fn = loop_function(backend, hook)
     none = MetricSettings(0, math.nan, 0.0, 0.02, math.inf)
+    no_rows = np.zeros((0, n))
     with np.errstate(over="ignore", invalid="ignore"):
-        m, diverged = fn(
-            plant, c, x0, reference, reference, time, none, hook, states, _EMPTY, command,
-            applied, np.zeros((0, n)), _EMPTY,
+        fn(
+            plant, c, reference, reference, time, none, hook, x0.reshape(nx, 1),
+            np.zeros(1, dtype=np.int64), states, no_rows, command, applied, no_rows,
+            np.zeros((0, 8)), samples,
         )  # fmt: skip
+    m = int(samples[0])
     used = "python" if fn is run_loop else "numba"
-    return states[:m], command[:m], applied[:m], bool(diverged), used
+    return states[0, :m], command[0, :m], applied[0, :m], m < n, used
 
 
 def linear_plant(
     disc: DelayedZOH, output_index: int, load: FloatArray, bound: float
 ) -> DiscretePlant:
-    """:class:`~auvdepth.simulation.loop.DiscretePlant` of a discretised linear plant."""
+    """:class:`~auvdepth.simulation.loop.DiscretePlant` of one discretised linear plant."""
     return DiscretePlant(
-        LINEAR, output_index, disc.delay_steps, disc.delay_fraction, disc.dt, disc.phi,
-        disc.gamma0, disc.gamma1, load, _EMPTY, _EMPTY, bound,
+        LINEAR, output_index, np.array([disc.delay_steps]), np.array([disc.delay_fraction]),
+        disc.dt, disc.phi[:, :, None].copy(), disc.gamma0[:, None].copy(),
+        disc.gamma1[:, None].copy(), load, np.zeros((0, 0)), _EMPTY, bound,
     )  # fmt: skip
 
 

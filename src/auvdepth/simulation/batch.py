@@ -18,6 +18,7 @@ batch, the blocks or the threads.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from collections.abc import Sequence
@@ -34,10 +35,12 @@ from ..jit import numba_available
 from ..metrics import StepMetrics
 from ..observer import DisturbanceObserver
 from ..simulate import DEFAULT_SATURATION, Plant, as_state_space, discretize_observer, readonly
-from .loop import METRIC_NAMES as _STEP_METRICS
 from .loop import (
+    LINEAR,
     N_ACCUMULATORS,
     N_CONTROLLER_STATES,
+    OBSERVER_Z,
+    DiscretePlant,
     LoopCoefficients,
     MetricSettings,
     control_step,
@@ -46,6 +49,7 @@ from .loop import (
     metrics_update,
     run_lanes_compiled,
 )
+from .loop import METRIC_NAMES as _STEP_METRICS
 from .zoh import GRID_TOLERANCE, BatchDiscretization, discretize_batch
 
 __all__ = [
@@ -72,6 +76,7 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 _MAX_KEPT = 10_000
+ALL = slice(None)  # the law over every lane at once
 
 
 def default_backend() -> str:
@@ -88,6 +93,15 @@ def check_backend(backend: str) -> str:
     if backend == "numba" and not numba_available():
         raise InputError("backend 'numba' needs the numba package; install it or use 'numpy'")
     return backend
+
+
+def _one_blas_thread() -> Any:
+    """A context limiting BLAS to one thread (threadpoolctl, if installed)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl comes with auvdepth[fast]
+        return contextlib.nullcontext()
+    return threadpool_limits(1, user_api="blas")
 
 
 def default_threads() -> int:
@@ -366,9 +380,9 @@ def _numpy_lanes(
     rows = keep_slot[kept]
     for k in range(K):
         y = x[:, output_index].copy()
-        _, a = control_step(c, st, y, reference[k])
+        _, a = control_step(c, st, ALL, y, reference[k])
         metrics_update(
-            acc, ms, k, time[k], time[k - 1] if k else time[0], y, raw_reference[k] - y, a
+            acc, ALL, ms, k, time[k], time[k - 1] if k else time[0], y, raw_reference[k] - y, a
         )
         if np.any(alive):
             envelope[0, 0, k] = min(envelope[0, 0, k], float(np.min(y[alive])))
@@ -384,7 +398,7 @@ def _numpy_lanes(
         if c.observer:
             z0 = ring[(k - nq) % L] if k >= nq else 0.0
             z1 = ring[(k - nq - 1) % L] if k >= nq + 1 else 0.0
-            st[6] = c.ob_u_pole * st[6] + c.ob_h0 * z0 + c.ob_h1 * z1
+            st[OBSERVER_Z] = c.ob_u_pole * st[OBSERVER_Z] + c.ob_h0 * z0 + c.ob_h1 * z1
         xn = np.matmul(disc.phi, x[:, :, None])[:, :, 0] + disc.gamma0 * a0[:, None]
         xn = xn + disc.gamma1 * a1[:, None]
         dead = alive & ~(np.sum(xn * xn, axis=1) < bound * bound)
@@ -392,9 +406,53 @@ def _numpy_lanes(
         alive &= ~dead
         xn[~alive] = 0.0
         x = xn
-    out = np.empty((len(_STEP_METRICS), N))
-    metrics_finish(acc, ms, K, time[min(ms.step_index, K - 1)], out)
-    metrics[:] = out.T
+    metrics_finish(acc, ALL, ms, K, time[min(ms.step_index, K - 1)], metrics, ALL)
+
+
+def _numba_lanes(
+    disc: BatchDiscretization,
+    output_index: int,
+    setup: Any,
+    ms: MetricSettings,
+    keep_slot: IntArray,
+    depth: FloatArray,
+    applied: FloatArray,
+    metrics: FloatArray,
+    samples: IntArray,
+    threads: int,
+) -> FloatArray:
+    """The compiled :func:`~auvdepth.simulation.loop.run_lanes` over blocks of variants
+    (lanes last, padded to whole blocks with copies of variant 0); returns the envelopes."""
+    import numba
+
+    N, n = disc.gamma0.shape
+    blocks = max(1, -(-N // 64))  # lanes of a block stay in cache
+    width = -(-N // blocks)
+    lane = np.concatenate([np.arange(N), np.zeros(blocks * width - N, dtype=np.int64)])
+
+    def by_block(a: NDArray[Any]) -> NDArray[Any]:  # (N, ...) -> (blocks, ..., width)
+        b = a[lane].reshape(blocks, width, *a.shape[1:])
+        return np.ascontiguousarray(np.moveaxis(b, 1, -1))
+
+    slots = np.where(np.arange(blocks * width) < N, keep_slot[lane], -1)
+    plant = DiscretePlant(
+        LINEAR, output_index, by_block(disc.delay_steps), by_block(disc.delay_fraction),
+        setup.dt, by_block(disc.phi), by_block(disc.gamma0), by_block(disc.gamma1),
+        np.zeros((0, n)), np.zeros((0, 0)), np.zeros(0), setup.divergence_bound,
+    )  # fmt: skip
+    K = setup.time.size
+    envelope = np.empty((blocks, 2, K))
+    envelope[:, 0], envelope[:, 1] = np.inf, -np.inf
+    block_metrics = np.empty((blocks, width, metrics.shape[1]))
+    block_samples = np.empty((blocks, width), dtype=np.int64)
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
+    run_lanes_compiled(  # type: ignore[misc]
+        plant, setup.coeffs, setup.reference, setup.raw_reference, setup.time, ms,
+        slots.reshape(blocks, width), depth, applied, envelope, block_metrics, block_samples,
+    )  # fmt: skip
+    metrics[:] = block_metrics.reshape(-1, metrics.shape[1])[:N]
+    samples[:] = block_samples.reshape(-1)[:N]
+    return envelope
 
 
 # --------------------------------------------------------------------------- entry
@@ -505,7 +563,8 @@ divergence_bound, observer
     keep_slot = np.full(N, -1, dtype=np.int64)
     keep_slot[keep_idx] = np.arange(keep_idx.size)
 
-    disc = discretize_batch(batch.A, batch.B, setup.dt, batch.input_delay + setup.extra_delay)
+    with _one_blas_thread():  # BLAS threads would spin beside the kernel's own
+        disc = discretize_batch(batch.A, batch.B, setup.dt, batch.input_delay + setup.extra_delay)
     time = setup.time
     K = time.size
     t_tol = GRID_TOLERANCE * setup.dt
@@ -516,23 +575,19 @@ divergence_bound, observer
     metrics = np.empty((N, len(_STEP_METRICS)))
     samples = np.empty(N, dtype=np.int64)
     depth, stern = np.full((2, keep_idx.size, K), np.nan)
-    blocks = 1 if chosen == "numpy" else min(N, 8 * int(threads))
-    envelope = np.empty((blocks, 2, K))
+    envelope = np.empty((1, 2, K))
     envelope[:, 0], envelope[:, 1] = np.inf, -np.inf
-    args = (
-        setup.coeffs, setup.reference, setup.raw_reference, time, ms, keep_slot, depth, stern,
-        envelope, metrics, samples,
-    )  # fmt: skip
     with np.errstate(all="ignore"):  # diverged lanes give inf and nan until they stop
         if chosen == "numpy":
-            _numpy_lanes(disc, batch.output_index, setup.divergence_bound, *args)
+            _numpy_lanes(
+                disc, batch.output_index, setup.divergence_bound, setup.coeffs,
+                setup.reference, setup.raw_reference, time, ms, keep_slot, depth, stern,
+                envelope, metrics, samples,
+            )  # fmt: skip
         else:
-            import numba
-
-            numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
-            run_lanes_compiled(  # type: ignore[misc]
-                disc.phi, disc.gamma0, disc.gamma1, disc.delay_steps, disc.delay_fraction,
-                batch.output_index, setup.divergence_bound, setup.dt, *args,
+            envelope = _numba_lanes(
+                disc, batch.output_index, setup, ms, keep_slot, depth, stern, metrics, samples,
+                int(threads),
             )  # fmt: skip
     diverged = samples < K
     metrics[diverged] = np.nan

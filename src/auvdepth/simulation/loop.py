@@ -30,9 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ..controller import ControllerGains
-from ..errors import InputError
-from ..jit import compiled, jitable, prange, python_only, select
+from ..jit import any_nan, compiled, jitable, prange, python_only, select
 from ..nonlinear import depth_plane_rhs
 
 __all__ = [
@@ -43,7 +41,6 @@ __all__ = [
     "MetricSettings",
     "advance",
     "control_step",
-    "loop_coefficients",
     "metrics_finish",
     "metrics_start",
     "metrics_update",
@@ -53,6 +50,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 #: Anti-windup schemes and their codes in :class:`LoopCoefficients`.
 ANTI_WINDUP_CODES = {"none": 0, "back_calculation": 1, "conditional": 2}
@@ -65,6 +63,7 @@ LINEAR, NONLINEAR, EXTERNAL = 0, 1, 2
 # angle, observer filter state v, previous measurement, observer z = Q e^{-ds} a
 _I, _D, _S, _A, _V, _Y, _Z = range(7)
 N_CONTROLLER_STATES = 7
+OBSERVER_Z = _Z
 
 #: Per-run metrics, in the order of :func:`metrics_finish`'s output.
 METRIC_NAMES: tuple[str, ...] = (
@@ -87,7 +86,7 @@ N_ACCUMULATORS = 22
 class LoopCoefficients(NamedTuple):
     """Per-sample coefficients of the discrete controller, actuator and observer.
 
-    Built by :func:`loop_coefficients`; the equations are in
+    Built by :func:`auvdepth.inputs.loop_coefficients`; the equations are in
     the Notes of :func:`auvdepth.simulate.simulate`.
     """
 
@@ -114,18 +113,18 @@ class LoopCoefficients(NamedTuple):
 
 
 class DiscretePlant(NamedTuple):
-    """The plant step of :func:`advance` (linear ZOH or nonlinear RK4)."""
+    """The plants of :func:`advance`, one per lane (linear ZOH or nonlinear RK4)."""
 
     kind: int  # LINEAR, NONLINEAR or EXTERNAL (a Python-only reference step)
     output_index: int  # depth state
-    delay_steps: int  # n
-    delay_fraction: float  # f [-]
+    delay_steps: IntArray  # n per lane
+    delay_fraction: FloatArray  # f [-] per lane
     dt: float  # [s]
-    phi: FloatArray  # linear: e^{A dt}, (nx, nx)
-    gamma0: FloatArray  # linear: input vectors, (nx,)
+    phi: FloatArray  # linear: e^{A dt}, (nx, nx, lanes): lanes last, as every lane array
+    gamma0: FloatArray  # linear: input vectors, (nx, lanes)
     gamma1: FloatArray
-    load: FloatArray  # linear: per-step load response (K - 1, nx) or (0, nx)
-    rhs: FloatArray  # nonlinear: coefficients of depth_plane_rhs
+    load: FloatArray  # linear, one lane: per-step load response (K - 1, nx) or (0, nx)
+    rhs: FloatArray  # nonlinear: coefficients of depth_plane_rhs, (lanes, 24)
     load_step: FloatArray  # nonlinear: (start [s], magnitude [rad], rate [rad/s]) or empty
     bound: float  # divergence bound: |x| (linear), |w| (nonlinear)
 
@@ -140,90 +139,30 @@ class MetricSettings(NamedTuple):
     saturation_threshold: float  # |a| at or above this counts as saturated [rad]
 
 
-def loop_coefficients(
-    gains: ControllerGains,
-    dt: float,
-    derivative_on: str = "measurement",
-    saturation: float | None = None,
-    rate_limit: float | None = None,
-    actuator_time_constant: float = 0.0,
-    anti_windup: str = "back_calculation",
-    tracking_time: float | None = None,
-    limit_on: str = "command",
-    observer: Any = None,
-) -> LoopCoefficients:
-    """The discrete coefficients of the law for sample time ``dt`` [s].
-
-    ``saturation`` [rad] and ``rate_limit`` [rad/s] are None for none;
-    ``actuator_time_constant`` [s] is 0 for none; ``limit_on`` is ``'command'`` (the travel
-    limit clips the command before the lag) or ``'state'`` (it clips the actuator's state,
-    as MSS DSRV.py and remus100.py do); ``observer`` is a discretised disturbance observer
-    (:func:`auvdepth.observer_simulation.discretize_observer`) or None.
-    """
-    tf = gains.derivative_filter_time
-    alpha = math.exp(-dt / tf) if tf > 0.0 else 0.0
-    beta = -math.expm1(-dt / actuator_time_constant) if actuator_time_constant > 0.0 else 1.0
-    tracking_gain = 0.0
-    if gains.ki != 0.0 and anti_windup == "back_calculation":
-        if tracking_time is None:
-            if gains.kp <= 0.0:
-                raise InputError(
-                    "give tracking_time [s] for back-calculation anti-windup; the default "
-                    "(Ti = kp/ki, sqrt(Ti Td) with derivative action) needs kp > 0"
-                )
-            ti = abs(gains.kp / gains.ki)
-            tracking_time = math.sqrt(ti * gains.kd / gains.kp) if gains.kd > 0.0 else ti
-        tracking_gain = min(dt / tracking_time, 1.0)
-    on_state = limit_on == "state"
-    band = math.inf if rate_limit is None else rate_limit * dt / (1.0 if on_state else beta)
-    ob = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) if observer is None else observer.coefficients
-    return LoopCoefficients(
-        kp=gains.kp,
-        ki_dt=gains.ki * dt,
-        d_alpha=alpha,
-        d_gain=gains.kd * (1.0 - alpha) / dt,
-        on_error=derivative_on == "error",
-        anti_windup=ANTI_WINDUP_CODES[anti_windup if gains.ki != 0.0 else "none"],
-        tracking_gain=tracking_gain,
-        saturation=math.inf if saturation is None else saturation,
-        rate_band=band,
-        beta=beta,
-        limit_on_state=on_state,
-        observer=observer is not None,
-        ob_y_pole=ob[0],
-        ob_y_prev=ob[1],
-        ob_y_now=ob[2],
-        ob_inv_gain_tc=ob[3],
-        ob_u_pole=ob[4],
-        ob_h0=ob[5],
-        ob_h1=ob[6],
-        ob_delay_steps=0 if observer is None else observer.delay_steps,
-    )
-
-
 # --------------------------------------------------------------------------- the law
 
 
 @jitable
-def control_step(c: LoopCoefficients, st: Any, y: Any, r: Any) -> tuple[Any, Any]:
-    """One sample of controller, observer and actuator; updates ``st`` in place.
+def control_step(c: LoopCoefficients, st: Any, i: Any, y: Any, r: Any) -> tuple[Any, Any]:
+    """One sample of controller, observer and actuator of lane ``i``; updates its state
+    ``st[:, i]`` (``st`` of shape (7, lanes)) in place.
 
     Returns the command u_k and the applied angle a_k [rad]. ``y`` and ``r`` are the
-    measured and the (pre-filtered) commanded depth [m]: scalars, or arrays of lanes with
-    ``st`` of shape (7, lanes).
+    measured and the (pre-filtered) commanded depth [m]: scalars, or arrays over the lanes
+    with ``i = slice(None)`` (the same code, vectorised by numpy).
     """
     e = r - y
     s = e if c.on_error else -y
-    d = c.d_alpha * st[_D] + c.d_gain * (s - st[_S])
-    st[_D] = d
-    st[_S] = s
-    u = c.kp * e + st[_I] + d
+    d = c.d_alpha * st[_D, i] + c.d_gain * (s - st[_S, i])
+    st[_D, i] = d
+    st[_S, i] = s
+    u = c.kp * e + st[_I, i] + d
     if c.observer:
-        v = c.ob_y_pole * st[_V] + c.ob_y_prev * st[_Y] + c.ob_y_now * y
-        st[_V] = v
-        st[_Y] = y
-        u = u - ((y - v) * c.ob_inv_gain_tc - st[_Z])
-    a_prev = st[_A]
+        v = c.ob_y_pole * st[_V, i] + c.ob_y_prev * st[_Y, i] + c.ob_y_now * y
+        st[_V, i] = v
+        st[_Y, i] = y
+        u = u - ((y - v) * c.ob_inv_gain_tc - st[_Z, i])
+    a_prev = st[_A, i]
     lo = np.maximum(a_prev - c.rate_band, -c.saturation)
     hi = np.minimum(a_prev + c.rate_band, c.saturation)
     if c.limit_on_state:  # the lag's state is limited: a_k = clip(lag(u_k))
@@ -235,12 +174,12 @@ def control_step(c: LoopCoefficients, st: Any, y: Any, r: Any) -> tuple[Any, Any
         a = w if c.beta == 1.0 else a_prev + c.beta * (w - a_prev)
     ie = c.ki_dt * e
     if c.anti_windup == _BACK_CALCULATION:
-        st[_I] += ie + c.tracking_gain * (w - u)
+        st[_I, i] += ie + c.tracking_gain * (w - u)
     elif c.anti_windup == _CONDITIONAL:
-        st[_I] += select((w != u) & (ie * (u - w) > 0.0), 0.0, ie)
+        st[_I, i] += select((w != u) & (ie * (u - w) > 0.0), 0.0, ie)
     elif c.ki_dt != 0.0:
-        st[_I] += ie
-    st[_A] = a
+        st[_I, i] += ie
+    st[_A, i] = a
     return u, a
 
 
@@ -258,74 +197,79 @@ def metrics_start(m: Any) -> None:
 
 
 @jitable
-def _crossing(m: Any, slot: int, level: float, p: Any, first: bool, t: float, t0: float) -> None:
+def _crossing(
+    m: Any, i: Any, slot: int, level: float, p: Any, first: bool, t: float, t0: float
+) -> None:
     # first time the progress p reaches ``level``, interpolated linearly between samples
-    dp = p - m[_PPREV]
-    at = t if first else t0 + (t - t0) * (level - m[_PPREV]) / select(dp == 0.0, 1.0, dp)
-    m[slot] = select((m[slot] != m[slot]) & (p >= level), at, m[slot])
+    dp = p - m[_PPREV, i]
+    at = t if first else t0 + (t - t0) * (level - m[_PPREV, i]) / select(dp == 0.0, 1.0, dp)
+    m[slot, i] = select((m[slot, i] != m[slot, i]) & (p >= level), at, m[slot, i])
 
 
 @jitable
 def metrics_update(
-    m: Any, ms: MetricSettings, k: int, t: float, t_prev: float, y: Any, e: Any, a: Any
+    m: Any, i: Any, ms: MetricSettings, k: int, t: float, t_prev: float, y: Any, e: Any, a: Any
 ) -> None:
-    """Add sample k at time ``t`` [s] (the previous at ``t_prev``): depth ``y`` [m],
-    error ``e`` = command - depth [m], applied angle ``a`` [rad]."""
+    """Add sample k of lane ``i`` at time ``t`` [s] (the previous at ``t_prev``): depth
+    ``y`` [m], error ``e`` = command - depth [m], applied angle ``a`` [rad]."""
     h = t - t_prev
     ae = np.abs(e)
     se = e * e
-    m[_IAE] += h * (ae + m[_AEPREV])
-    m[_ISE] += h * (se + m[_SEPREV])
-    m[_AEPREV] = ae
-    m[_SEPREV] = se
-    m[_SSE] = e
+    m[_IAE, i] += h * (ae + m[_AEPREV, i])
+    m[_ISE, i] += h * (se + m[_SEPREV, i])
+    m[_AEPREV, i] = ae
+    m[_SEPREV, i] = se
+    m[_SSE, i] = e
     aa = np.abs(a)
-    m[_PEAK] = np.maximum(m[_PEAK], aa)
-    m[_SAT] += h * m[_ATLIMIT]
-    m[_ATLIMIT] = select(aa >= ms.saturation_threshold, 1.0, 0.0)
+    m[_PEAK, i] = np.maximum(m[_PEAK, i], aa)
+    m[_SAT, i] += h * m[_ATLIMIT, i]
+    m[_ATLIMIT, i] = select(aa >= ms.saturation_threshold, 1.0, 0.0)
     k0 = ms.step_index
     if k == k0:
-        m[_Y0] = y if ms.initial != ms.initial else ms.initial + 0.0 * y
-        m[_SIZE] = ms.final - m[_Y0]
+        m[_Y0, i] = y if ms.initial != ms.initial else ms.initial + 0.0 * y
+        m[_SIZE, i] = ms.final - m[_Y0, i]
     if k >= k0:
-        size = m[_SIZE]
-        p = (y - m[_Y0]) / select(size == 0.0, 1.0, size)  # 0 at the start, 1 at the target
-        _crossing(m, _T10, 0.1, p, k == k0, t, t_prev)
-        _crossing(m, _T90, 0.9, p, k == k0, t, t_prev)
-        m[_PMAX] = np.maximum(m[_PMAX], p)
+        size = m[_SIZE, i]
+        p = (y - m[_Y0, i]) / select(size == 0.0, 1.0, size)  # 0 at the start, 1 at the target
+        if any_nan(m[_T90, i]):  # a crossing still to find (the 10 % one comes first)
+            _crossing(m, i, _T10, 0.1, p, k == k0, t, t_prev)
+            _crossing(m, i, _T90, 0.9, p, k == k0, t, t_prev)
+        m[_PMAX, i] = np.maximum(m[_PMAX, i], p)
         dev = np.abs(p - 1.0)
         outside = dev > ms.band
-        after = np.logical_not(outside) & (m[_JOUT] == k - 1)
-        m[_DAFTER] = select(after, dev, m[_DAFTER])
-        m[_TAFTER] = select(after, t, m[_TAFTER])
-        m[_JOUT] = select(outside, k, m[_JOUT])
-        m[_DOUT] = select(outside, dev, m[_DOUT])
-        m[_TOUT] = select(outside, t, m[_TOUT])
-        m[_PPREV] = p
+        after = np.logical_not(outside) & (m[_JOUT, i] == k - 1)
+        m[_DAFTER, i] = select(after, dev, m[_DAFTER, i])
+        m[_TAFTER, i] = select(after, t, m[_TAFTER, i])
+        m[_JOUT, i] = select(outside, k, m[_JOUT, i])
+        m[_DOUT, i] = select(outside, dev, m[_DOUT, i])
+        m[_TOUT, i] = select(outside, t, m[_TOUT, i])
+        m[_PPREV, i] = p
 
 
 @jitable
-def metrics_finish(m: Any, ms: MetricSettings, n: int, t_step: float, out: Any) -> None:
-    """The metrics of METRIC_NAMES into ``out`` after ``n`` samples (NaN: undefined).
+def metrics_finish(
+    m: Any, i: Any, ms: MetricSettings, n: int, t_step: float, out: Any, j: Any
+) -> None:
+    """Lane ``i``'s METRIC_NAMES into ``out[j]`` after ``n`` samples (NaN: undefined).
 
     Rise time 10-90 %, 2 % settling time (from the step at ``t_step`` [s] until the depth
     stays in the band, interpolated), overshoot [%], peak |a| [rad], IAE [m s] and ISE
     [m^2 s] by the trapezoidal rule, final error [m], time at the travel limit [s].
     """
-    defined = (m[_SIZE] != 0.0) & (n - ms.step_index >= 2)
+    defined = (m[_SIZE, i] != 0.0) & (n - ms.step_index >= 2)
     nan = np.nan
-    out[_RISE] = select(defined, m[_T90] - m[_T10], nan)
-    den = m[_DOUT] - m[_DAFTER]
-    frac = (m[_DOUT] - ms.band) / select(den == 0.0, 1.0, den)
-    s = m[_TOUT] + (m[_TAFTER] - m[_TOUT]) * frac
-    settle = select(m[_JOUT] < 0.0, t_step, select(m[_JOUT] == n - 1, nan, s)) - t_step
-    out[_SETTLE] = select(defined, settle, nan)
-    out[_OVERSHOOT] = select(defined, 100.0 * np.maximum(0.0, m[_PMAX] - 1.0), nan)
-    out[_PEAK] = m[_PEAK]
-    out[_IAE] = m[_IAE] / 2.0
-    out[_ISE] = m[_ISE] / 2.0
-    out[_SSE] = m[_SSE]
-    out[_SAT] = m[_SAT] if math.isfinite(ms.saturation_threshold) else nan + 0.0 * m[_SAT]
+    out[j, _RISE] = select(defined, m[_T90, i] - m[_T10, i], nan)
+    den = m[_DOUT, i] - m[_DAFTER, i]
+    frac = (m[_DOUT, i] - ms.band) / select(den == 0.0, 1.0, den)
+    s = m[_TOUT, i] + (m[_TAFTER, i] - m[_TOUT, i]) * frac
+    settle = select(m[_JOUT, i] < 0.0, t_step, select(m[_JOUT, i] == n - 1, nan, s)) - t_step
+    out[j, _SETTLE] = select(defined, settle, nan)
+    out[j, _OVERSHOOT] = select(defined, 100.0 * np.maximum(0.0, m[_PMAX, i] - 1.0), nan)
+    out[j, _PEAK] = m[_PEAK, i]
+    out[j, _IAE] = m[_IAE, i] / 2.0
+    out[j, _ISE] = m[_ISE, i] / 2.0
+    out[j, _SSE] = m[_SSE, i]
+    out[j, _SAT] = m[_SAT, i] if math.isfinite(ms.saturation_threshold) else nan + 0.0 * m[_SAT, i]
 
 
 @jitable
@@ -333,50 +277,58 @@ def record_metrics(
     ms: MetricSettings, time: FloatArray, raw: FloatArray, y: FloatArray, a: FloatArray
 ) -> FloatArray:
     """:func:`metrics_finish` of a whole record (``a`` may be empty: peak 0)."""
-    m = np.empty(N_ACCUMULATORS)
+    m = np.empty((N_ACCUMULATORS, 1))
     metrics_start(m)
     n = time.shape[0]
     for k in range(n):
         ak = a[k] if a.shape[0] > 0 else 0.0
         metrics_update(
-            m, ms, k, time[k], time[k - 1] if k > 0 else time[0], y[k], raw[k] - y[k], ak
+            m, 0, ms, k, time[k], time[k - 1] if k > 0 else time[0], y[k], raw[k] - y[k], ak
         )
-    out = np.empty(len(METRIC_NAMES))
-    metrics_finish(m, ms, n, time[min(ms.step_index, n - 1)], out)
-    return out
+    out = np.empty((1, len(METRIC_NAMES)))
+    metrics_finish(m, 0, ms, n, time[min(ms.step_index, n - 1)], out, 0)
+    return out[0]
 
 
 # --------------------------------------------------------------------------- the plant
 
 
-@python_only
-def _external_step(hook: Any, x: FloatArray, xn: FloatArray, d: float, t: float, h: float) -> None:
-    hook(x, xn, d, t, h)  # a reference integrator written in Python (scipy)
-
-
 @jitable
 def _rk4(
-    plant: DiscretePlant, hook: Any, x: FloatArray, xn: FloatArray, d: float, t: float, h: float
+    plant: DiscretePlant,
+    i: int,
+    hook: Any,
+    x: FloatArray,
+    xn: FloatArray,
+    li: int,
+    d: float,
+    t: float,
+    h: float,
 ) -> None:
-    # classical RK4 over [t, t + h] with the stern plane held at d (the load added)
+    # classical RK4 of lane i (column li of x, xn) over [t, t + h], stern plane held at d
     if plant.kind == EXTERNAL:
-        _external_step(hook, x, xn, d, t, h)
+        _external_step(hook, x, xn, li, d, t, h)
         return
-    c = plant.rhs
+    c = plant.rhs[i]
     ld = plant.load_step
-    t_on = (plant.delay_steps + plant.delay_fraction) * plant.dt  # the load passes the delay
-    w, q, th = x[0], x[1], x[2]
+    t_on = (plant.delay_steps[i] + plant.delay_fraction[i]) * plant.dt  # the load's delay
+    w, q, th = x[0, li], x[1, li], x[2, li]
     k = np.zeros((4, 4))  # the stage derivatives; row -1 (still 0) makes stage 0 start at x
-    for i in range(4):
-        hi = 0.0 if i == 0 else (h if i == 3 else 0.5 * h)
-        di = d
-        if ld.shape[0] > 0 and t + hi - t_on >= ld[0]:
-            di = d + ld[1] + ld[2] * (t + hi - t_on - ld[0])
-        p = k[i - 1]
-        f = depth_plane_rhs(c, w + hi * p[0], q + hi * p[1], th + hi * p[2], di)
-        k[i, 0], k[i, 1], k[i, 2], k[i, 3] = f
     for j in range(4):
-        xn[j] = x[j] + h / 6.0 * (k[0, j] + 2.0 * (k[1, j] + k[2, j]) + k[3, j])
+        hj = 0.0 if j == 0 else (h if j == 3 else 0.5 * h)
+        dj = d
+        if ld.shape[0] > 0 and t + hj - t_on >= ld[0]:  # the load, behind the input delay
+            dj = d + ld[1] + ld[2] * (t + hj - t_on - ld[0])
+        k[j, 0], k[j, 1], k[j, 2], k[j, 3] = depth_plane_rhs(
+            c, w + hj * k[j - 1, 0], q + hj * k[j - 1, 1], th + hj * k[j - 1, 2], dj
+        )
+    for j in range(4):
+        xn[j, li] = x[j, li] + h / 6.0 * (k[0, j] + 2.0 * (k[1, j] + k[2, j]) + k[3, j])
+
+
+@python_only
+def _external_step(hook: Any, x: Any, xn: Any, li: int, d: float, t: float, h: float) -> None:
+    xn[:, li] = hook(x[:, li], d, t, h)  # a reference integrator written in Python (scipy)
 
 
 @jitable
@@ -385,41 +337,49 @@ def advance(
     hook: Any,
     x: FloatArray,
     xn: FloatArray,
-    a0: float,
-    a1: float,
+    a0: FloatArray,
+    a1: FloatArray,
     k: int,
     t: float,
-) -> bool:
-    """x_{k+1} into ``xn`` from x_k with the held inputs a_{k-n} = a0, a_{k-n-1} = a1.
-
-    Returns False when the new state leaves the divergence bound (or is not finite).
-    """
-    nx = x.shape[0]
-    if plant.kind == LINEAR:
-        for i in range(nx):
-            acc = 0.0
+    inside: Any,
+) -> None:
+    """x_{k+1} of every lane (columns of ``x``) into ``xn``, with the held inputs
+    a_{k-n} = a0 and a_{k-n-1} = a1 of each lane; ``inside[i]`` becomes False for a lane
+    that leaves the divergence bound (or whose state is not finite)."""
+    nx, width = x.shape
+    if plant.kind == LINEAR:  # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1} + load_k
+        phi, g0, g1, load = plant.phi, plant.gamma0, plant.gamma1, plant.load  # (hoisted)
+        for r in range(nx):
+            for li in range(width):
+                xn[r, li] = 0.0
             for j in range(nx):
-                acc += plant.phi[i, j] * x[j]
-            acc += plant.gamma0[i] * a0
-            if plant.delay_fraction > 0.0:
-                acc += plant.gamma1[i] * a1
-            if plant.load.shape[0] > 0:
-                acc += plant.load[k, i]
-            xn[i] = acc
-        norm2 = 0.0
-        for i in range(nx):
-            norm2 += xn[i] * xn[i]
-        return norm2 < plant.bound * plant.bound  # also False for inf and nan
-    dt = plant.dt
-    if plant.delay_fraction > 0.0:  # a_{k-n-1} until t + f dt, then a_{k-n}
-        early = plant.delay_fraction * dt
-        mid = np.empty(4)
-        _rk4(plant, hook, x, mid, a1, t, early)
-        _rk4(plant, hook, mid, xn, a0, t + early, dt - early)
-    else:
-        _rk4(plant, hook, x, xn, a0, t, dt)
-    w, q, th, z = xn[0], xn[1], xn[2], xn[3]
-    return abs(th) < 0.5 * math.pi and abs(w) < plant.bound and abs(q) < 1e6 and abs(z) < 1e9
+                for li in range(width):
+                    xn[r, li] += phi[r, j, li] * x[j, li]
+            for li in range(width):
+                xn[r, li] += g0[r, li] * a0[li]
+                xn[r, li] += g1[r, li] * a1[li]  # 0 without a fractional delay
+            if load.shape[0] > 0:
+                for li in range(width):
+                    xn[r, li] += load[k, r]
+        for li in range(width):
+            norm2 = 0.0
+            for r in range(nx):
+                norm2 += xn[r, li] * xn[r, li]
+            inside[li] = norm2 < plant.bound * plant.bound  # also False for inf and nan
+        return
+    for li in range(width):
+        frac = plant.delay_fraction[li]
+        if frac > 0.0:  # a_{k-n-1} until t + f dt, then a_{k-n}
+            early = frac * plant.dt
+            mid = np.empty_like(x)
+            _rk4(plant, li, hook, x, mid, li, a1[li], t, early)
+            _rk4(plant, li, hook, mid, xn, li, a0[li], t + early, plant.dt - early)
+        else:
+            _rk4(plant, li, hook, x, xn, li, a0[li], t, plant.dt)
+        w, q, th, z = xn[0, li], xn[1, li], xn[2, li], xn[3, li]
+        inside[li] = (
+            abs(th) < 0.5 * math.pi and abs(w) < plant.bound and abs(q) < 1e6 and abs(z) < 1e9
+        )
 
 
 # --------------------------------------------------------------------------- the loop
@@ -429,124 +389,148 @@ def advance(
 def run_loop(
     plant: DiscretePlant,
     c: LoopCoefficients,
-    x0: FloatArray,
     reference: FloatArray,
     raw_reference: FloatArray,
     time: FloatArray,
     ms: MetricSettings,
     hook: Any,
+    x0: FloatArray,
+    keep_slot: IntArray,
     states: FloatArray,
     depth: FloatArray,
     command: FloatArray,
     applied: FloatArray,
     envelope: FloatArray,
     metrics: FloatArray,
-) -> tuple[int, bool]:
-    """The closed loop from x0 over the samples of ``time``; returns (samples run, diverged).
+    samples: IntArray,
+) -> None:
+    """The closed loop of every lane i of ``plant`` (a column of its arrays).
 
-    Outputs are filled where given (an array of length 0 is not filled): ``states`` (K, nx),
-    ``depth``, ``command`` u_k and ``applied`` a_k (K,), ``envelope`` (2, K) running minimum
-    and maximum of the depth, ``metrics`` the streamed :data:`METRIC_NAMES`. A diverged run
-    stops after the last sample inside the bound.
+    Each lane starts from ``x0[:, i]`` (nx, lanes) and runs the same arithmetic whatever
+    the other lanes (the samples are the outer loop, the lanes the inner one); it stops
+    after its last sample inside the divergence bound, and ``samples[i]`` is the number of
+    samples it ran. Outputs with no rows are not filled: a kept lane
+    (``keep_slot[i] >= 0``) fills its row of ``states`` (rows, K, nx), ``depth``,
+    ``command`` u_k and ``applied`` a_k (rows, K); ``envelope`` (2, K) takes the running
+    minimum and maximum of the depth over the lanes, ``metrics[i]`` the streamed
+    :data:`METRIC_NAMES`.
     """
     n_samples = reference.shape[0]
+    nx, width = x0.shape
     out = plant.output_index
-    n = plant.delay_steps
     nq = c.ob_delay_steps
-    size = max(n, nq) + 2
-    ring = np.zeros(size)  # a_{k - size + 1} ... a_k
+    size = max(int(plant.delay_steps.max()), nq) + 2
+    ring = np.zeros((size, width))  # a_{k - size + 1} ... a_k of each lane
     x = x0.copy()
-    xn = np.empty_like(x0)
-    st = np.zeros(N_CONTROLLER_STATES)
-    st[_S] = -x[out]  # before t_0 the command is 0: both derivative signals are -y_0
-    acc = np.empty(N_ACCUMULATORS)
+    xn = np.empty_like(x)
+    a0, a1 = np.zeros(width), np.zeros(width)
+    y_k, u_k, a_k = np.zeros(width), np.zeros(width), np.zeros(width)  # this sample's
+    st = np.zeros((N_CONTROLLER_STATES, width))
+    acc = np.empty((N_ACCUMULATORS, width))
     metrics_start(acc)
-    last = n_samples - 1
-    diverged = False
+    alive = np.ones(width, dtype=np.bool_)
+    inside = np.ones(width, dtype=np.bool_)
+    steps = plant.delay_steps
+    for li in range(width):
+        st[_S, li] = -x[out, li]  # before t_0 the command is 0: both derivative signals -y_0
+        samples[li] = n_samples
+    slot = -1  # ring[slot] holds a_k
     for k in range(n_samples):
-        y = x[out]
-        u, a = control_step(c, st, y, reference[k])
-        if states.shape[0] > 0:
-            states[k, :] = x
-        if depth.shape[0] > 0:
-            depth[k] = y
-        if command.shape[0] > 0:
-            command[k] = u
-        if applied.shape[0] > 0:
-            applied[k] = a
-        if envelope.shape[0] > 0:
-            envelope[0, k] = min(envelope[0, k], y)
-            envelope[1, k] = max(envelope[1, k], y)
+        t = time[k]
+        t_prev = time[k - 1] if k > 0 else t
+        slot = slot + 1 if slot + 1 < size else 0
+        for li in range(width):  # measure, the law
+            y_k[li] = x[out, li]
+            u_k[li], a_k[li] = control_step(c, st, li, y_k[li], reference[k])
+            ring[slot, li] = a_k[li]
         if metrics.shape[0] > 0:
-            t_prev = time[k - 1] if k > 0 else time[0]
-            metrics_update(acc, ms, k, time[k], t_prev, y, raw_reference[k] - y, a)
-        ring[k % size] = a
-        if k == last:
+            e = raw_reference[k]
+            for li in range(width):
+                metrics_update(acc, li, ms, k, t, t_prev, y_k[li], e - y_k[li], a_k[li])
+        if envelope.shape[0] > 0:
+            for li in range(width):
+                if alive[li]:
+                    envelope[0, k] = min(envelope[0, k], y_k[li])
+                    envelope[1, k] = max(envelope[1, k], y_k[li])
+        for li in range(width):  # the kept series, while the lane is alive
+            if keep_slot[li] < 0:
+                continue
+            if alive[li]:
+                row = keep_slot[li]
+                if states.shape[0] > 0:
+                    for j in range(nx):
+                        states[row, k, j] = x[j, li]
+                if depth.shape[0] > 0:
+                    depth[row, k] = y_k[li]
+                if command.shape[0] > 0:
+                    command[row, k] = u_k[li]
+                if applied.shape[0] > 0:
+                    applied[row, k] = a_k[li]
+        if k == n_samples - 1:
             break
-        a0 = ring[(k - n) % size] if k >= n else 0.0
-        a1 = ring[(k - n - 1) % size] if k >= n + 1 else 0.0
+        for li in range(width):  # the delayed inputs a_{k-n}, a_{k-n-1} from the ring
+            j0 = slot - steps[li]
+            j0 = j0 + size if j0 < 0 else j0
+            j1 = j0 - 1 if j0 > 0 else size - 1
+            a0[li] = ring[j0, li] if k >= steps[li] else 0.0
+            a1[li] = ring[j1, li] if k > steps[li] else 0.0
         if c.observer:  # z_{k+1} = q z_k + h0 a_{k-m} + h1 a_{k-m-1}
-            z0 = ring[(k - nq) % size] if k >= nq else 0.0
-            z1 = ring[(k - nq - 1) % size] if k >= nq + 1 else 0.0
-            st[_Z] = c.ob_u_pole * st[_Z] + c.ob_h0 * z0 + c.ob_h1 * z1
-        inside = advance(plant, hook, x, xn, a0, a1, k, time[k])
-        x, xn = xn, x
-        if not inside:
-            diverged = True
-            last = k
+            j0 = slot - nq
+            j0 = j0 + size if j0 < 0 else j0
+            j1 = j0 - 1 if j0 > 0 else size - 1
+            for li in range(width):
+                z0 = ring[j0, li] if k >= nq else 0.0
+                z1 = ring[j1, li] if k > nq else 0.0
+                st[_Z, li] = c.ob_u_pole * st[_Z, li] + c.ob_h0 * z0 + c.ob_h1 * z1
+        advance(plant, hook, x, xn, a0, a1, k, t, inside)
+        for li in range(width):  # a lane that left the bound stops (its state is held at 0)
+            if alive[li] and not inside[li]:
+                alive[li] = False
+                samples[li] = k + 1
+            if not alive[li]:
+                for j in range(nx):
+                    xn[j, li] = 0.0
+        if not alive.any():
             break
+        x, xn = xn, x
     if metrics.shape[0] > 0:
-        metrics_finish(acc, ms, last + 1, time[min(ms.step_index, last)], metrics)
-    return last + 1, diverged
+        for li in range(width):
+            m = samples[li]
+            metrics_finish(acc, li, ms, m, time[min(ms.step_index, m - 1)], metrics, li)
 
 
 def run_lanes(
-    phi: FloatArray,
-    gamma0: FloatArray,
-    gamma1: FloatArray,
-    delay_steps: Any,
-    delay_fraction: FloatArray,
-    output_index: int,
-    bound: float,
-    dt: float,
+    plant: DiscretePlant,
     c: LoopCoefficients,
     reference: FloatArray,
     raw_reference: FloatArray,
     time: FloatArray,
     ms: MetricSettings,
-    keep_slot: Any,
+    keep_slot: IntArray,
     depth: FloatArray,
     applied: FloatArray,
     envelope: FloatArray,
     metrics: FloatArray,
-    samples: Any,
+    samples: IntArray,
 ) -> None:
-    """:func:`run_loop` for each of N linear plants (variant i: ``phi[i]``, ...), in blocks.
-
-    Lane i fills ``metrics[i]``, ``samples[i]`` (samples run; fewer after a divergence) and,
-    if ``keep_slot[i] >= 0``, the rows of ``depth`` and ``applied``; block b keeps the
-    running depth envelope ``envelope[b]`` (2, K). Compiled with ``prange`` over the
-    blocks: a lane's numbers do not depend on the blocks or the threads.
-    """
-    n_plants, nx = gamma0.shape
-    n_blocks = envelope.shape[0]
-    empty = np.zeros(0)
-    no_load = np.zeros((0, nx))
-    no_states = np.zeros((0, nx))
+    """:func:`run_loop` from rest for blocks of lanes: ``plant``'s arrays and the outputs
+    have a leading block axis (``plant.phi`` (blocks, nx, nx, width), ``metrics`` (blocks,
+    width, 8), ...). Compiled with ``prange`` over the blocks; block b keeps the envelope
+    ``envelope[b]``. A lane's numbers do not depend on the blocks or the threads."""
+    n_blocks, nx, width = plant.gamma0.shape
+    x0 = np.zeros((nx, width))
+    no_rows = np.zeros((0, time.shape[0]))
+    no_states = np.zeros((0, time.shape[0], nx))
     for b in prange(n_blocks):
-        for i in range(b * n_plants // n_blocks, (b + 1) * n_plants // n_blocks):
-            plant = DiscretePlant(
-                LINEAR, output_index, delay_steps[i], delay_fraction[i], dt,
-                phi[i], gamma0[i], gamma1[i], no_load, empty, empty, bound,
-            )  # fmt: skip
-            slot = keep_slot[i]
-            d = depth[slot] if slot >= 0 else empty
-            a = applied[slot] if slot >= 0 else empty
-            m, _ = run_loop(
-                plant, c, np.zeros(nx), reference, raw_reference, time, ms, None, no_states,
-                d, empty, a, envelope[b], metrics[i],
-            )  # fmt: skip
-            samples[i] = m
+        block = DiscretePlant(
+            plant.kind, plant.output_index, plant.delay_steps[b], plant.delay_fraction[b],
+            plant.dt, plant.phi[b], plant.gamma0[b], plant.gamma1[b], plant.load, plant.rhs,
+            plant.load_step, plant.bound,
+        )  # fmt: skip
+        run_loop(
+            block, c, reference, raw_reference, time, ms, None, x0, keep_slot[b], no_states,
+            depth, no_rows, applied, envelope[b], metrics[b], samples[b],
+        )  # fmt: skip
 
 
 #: The compiled loop, record metrics and lanes (None without numba).

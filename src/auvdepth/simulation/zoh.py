@@ -18,7 +18,6 @@ plant's result is the one expm gives it alone).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +32,6 @@ __all__ = [
     "DelayedZOH",
     "discretize_batch",
     "discretize_delayed_zoh",
-    "load_increments",
     "split_delay",
 ]
 
@@ -168,7 +166,8 @@ def discretize_batch(
         late = phi[split]
         phi[split] = np.matmul(late, phi_early)
         gamma1[split] = np.matmul(late, g_early[:, :, None])[:, :, 0]
-    return BatchDiscretization(phi, gamma0, gamma1, steps, frac, dt)
+    c = np.ascontiguousarray  # one memory layout for the compiled loop
+    return BatchDiscretization(c(phi), c(gamma0), c(gamma1), steps, frac, dt)
 
 
 def discretize_delayed_zoh(
@@ -208,50 +207,3 @@ def discretize_delayed_zoh(
     return DelayedZOH(
         b.phi[0], b.gamma0[0], b.gamma1[0], int(b.delay_steps[0]), float(b.delay_fraction[0]), dt
     )
-
-
-def _ramp_response(A: FloatArray, B: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
-    """Forced response over [0, h] from x = 0 to u(s) = m + rho s: x(h) = g_m m + g_rho rho."""
-    from scipy.linalg import expm
-
-    nx = A.shape[0]
-    m = np.zeros((nx + 2, nx + 2))
-    m[:nx, :nx] = A * h
-    m[:nx, nx] = B * h
-    m[nx, nx + 1] = h
-    e = expm(m)
-    return e[:nx, nx], e[:nx, nx + 1]
-
-
-def load_increments(
-    A: FloatArray,
-    B: FloatArray,
-    dt: float,
-    delay: float,
-    n_steps: int,
-    start_time: float,
-    magnitude: float,
-    ramp_rate: float,
-) -> FloatArray:
-    """Exact per-step forced response of a delayed load, shape (n_steps, nx).
-
-    The load magnitude + ramp_rate (t - start_time) [input unit] acts from ``start_time``
-    [s] (zero before), through the input delay [s]; row k is its contribution to x_{k+1}.
-    """
-    delta = np.zeros((n_steps, A.shape[0]))
-    t_on = start_time + delay  # the load reaches the rational plant here
-    steps, frac = split_delay(t_on, dt)
-    j, f = int(steps), float(frac)
-    if j >= n_steps:
-        return delta
-    if f > 0.0:  # onset inside step j: only the part after the onset contributes
-        g_m, g_rho = _ramp_response(A, B, (1.0 - f) * dt)
-        delta[j] = g_m * magnitude + g_rho * ramp_rate
-        j += 1
-    if j < n_steps:
-        g_m, g_rho = _ramp_response(A, B, dt)
-        start_values = magnitude + ramp_rate * (np.arange(j, n_steps) * dt - t_on)
-        delta[j:] = np.outer(start_values, g_m) + g_rho * ramp_rate
-    if not math.isfinite(float(np.max(np.abs(delta)))):
-        raise InputError("the load's response overflows; give a smaller load or a shorter run")
-    return delta
