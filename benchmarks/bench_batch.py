@@ -25,8 +25,8 @@ from functools import partial
 import control
 import numpy as np
 
-from auvdepth.controller import ControllerGains
 from auvdepth.jit import numba_available
+from auvdepth.models.controller import ControllerGains
 from auvdepth.simulation.batch import PlantBatch, default_threads, simulate_batch
 from auvdepth.simulation.zoh import discretize_delayed_zoh
 

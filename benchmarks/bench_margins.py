@@ -1,8 +1,8 @@
-"""Benchmark of auvdepth.frequency: exact-delay margins of one IPDT-PD loop.
+"""Benchmark of auvdepth.analysis.frequency: exact-delay margins of one IPDT-PD loop.
 
 Run by hand: ``python benchmarks/bench_margins.py``. Times, in the same process,
 
-* ``auvdepth exact``: :func:`auvdepth.frequency.stability_margins` on the paper's loop,
+* ``auvdepth exact``: :func:`auvdepth.analysis.frequency.stability_margins` on the paper's loop,
   PD (Kadam & Tiwari Table II, A_m = 2) on 1.47 e^{-0.5 s}/s, delay kept exact
   (closed forms and 1-D root finding; target: median <= 0.5 ms);
 * ``auvdepth grid path``: the same loop through the general grid-and-brentq path;
@@ -21,9 +21,9 @@ import warnings
 
 import control as ct
 
-from auvdepth.controller import ControllerGains
-from auvdepth.frequency import stability_margins
-from auvdepth.ipdt import PAPER_IPDT
+from auvdepth.analysis.frequency import stability_margins
+from auvdepth.models.controller import ControllerGains
+from auvdepth.models.ipdt import PAPER_IPDT
 
 GAINS = ControllerGains(kp=0.2236, kd=0.3401)  # Kadam & Tiwari Table II, A_m = 2
 PADE_ORDER = 10

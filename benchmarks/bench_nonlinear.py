@@ -1,4 +1,5 @@
-"""Benchmark of auvdepth.nonlinear: a 200 s closed-loop DSRV run at h = 0.02 s (10 000 steps).
+"""Benchmark of auvdepth.models.nonlinear: a 200 s closed-loop DSRV run at h = 0.02 s (10 000
+steps).
 
 Run by hand: ``python benchmarks/bench_nonlinear.py``. Prints the best-of-N wall time of each
 case and the speed-up against two baselines measured in the same process:
@@ -30,8 +31,9 @@ import time
 
 import numpy as np
 
-from auvdepth.controller import ControllerGains
-from auvdepth.nonlinear import build_nonlinear_model, simulate_nonlinear
+from auvdepth.models.controller import ControllerGains
+from auvdepth.models.nonlinear import build_nonlinear_model
+from auvdepth.simulation.nonlinear import simulate_nonlinear
 
 T_END, DT, REPEAT = 200.0, 0.02, 5
 GAINS = ControllerGains(kp=0.2236, kd=0.3401)  # Kadam & Tiwari Table II, A_m = 2

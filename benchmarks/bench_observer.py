@@ -1,9 +1,10 @@
-"""Benchmark of auvdepth.observer: the PD + disturbance-observer loop and its margins.
+"""Benchmark of auvdepth.design.observer: the PD + disturbance-observer loop and its margins.
 
 Run by hand: ``python benchmarks/bench_observer.py``. Prints best-of-N wall times and their
-ratio to the plain PD run of :func:`auvdepth.simulate.simulate` on the same plant, measured
+ratio to the plain PD run of :func:`auvdepth.simulation.linear.simulate` on the same plant,
+measured
 in the same run (the observer adds two scalar filters per sample), and the time of the
-exact-delay margin computation against :func:`auvdepth.frequency.stability_margins`.
+exact-delay margin computation against :func:`auvdepth.analysis.frequency.stability_margins`.
 """
 
 from __future__ import annotations
@@ -12,19 +13,17 @@ import math
 import time
 from collections.abc import Callable
 
-from auvdepth.controller import ControllerGains
-from auvdepth.frequency import stability_margins
-from auvdepth.ipdt import PAPER_IPDT
-from auvdepth.observer import (
-    DisturbanceObserver,
-    compare_load_rejection,
-    observer_stability_margins,
-    simulate_with_observer,
-)
-from auvdepth.simulate import LoadDisturbance, simulate
-from auvdepth.statespace import build_linear_model
-from auvdepth.transfer import depth_transfer_function
-from auvdepth.vehicle import load_vehicle
+from auvdepth.analysis.frequency import stability_margins
+from auvdepth.design.observer import DisturbanceObserver
+from auvdepth.design.observer_margins import observer_stability_margins
+from auvdepth.models.controller import ControllerGains
+from auvdepth.models.ipdt import PAPER_IPDT
+from auvdepth.models.linear import build_linear_model
+from auvdepth.models.transfer import depth_transfer_function
+from auvdepth.models.vehicle import load_vehicle
+from auvdepth.simulation.linear import LoadDisturbance, simulate
+from auvdepth.simulation.observer import simulate_with_observer
+from auvdepth.studies.load_rejection import compare_load_rejection
 
 T_END, DT, REPEAT = 60.0, 0.01, 7
 PD = ControllerGains(kp=0.2236, kd=0.3401)

@@ -16,10 +16,10 @@ from pathlib import Path
 import control
 import numpy as np
 
-from auvdepth.report_paper import write_reproduction
-from auvdepth.statespace import build_linear_model
-from auvdepth.study import run_paper_study
-from auvdepth.vehicle import load_vehicle
+from auvdepth.models.linear import build_linear_model
+from auvdepth.models.vehicle import load_vehicle
+from auvdepth.report.paper import write_reproduction
+from auvdepth.studies.paper import run_paper_study
 
 TARGET_S = 15.0
 

@@ -1,4 +1,4 @@
-"""Benchmark of auvdepth.simulate: a 60 s run at dt = 0.01 s (6000 samples).
+"""Benchmark of auvdepth.simulation.linear: a 60 s run at dt = 0.01 s (6000 samples).
 
 Run by hand: ``python benchmarks/bench_simulate.py``. Prints the best-of-N wall time of
 each case and its ratio to a baseline measured in the same run: a bare Python loop of the
@@ -13,10 +13,10 @@ import time
 
 import numpy as np
 
-from auvdepth.controller import ControllerGains
-from auvdepth.ipdt import IPDTModel
-from auvdepth.simulate import LoadDisturbance, discretize_delayed_zoh, simulate
-from auvdepth.statespace import LinearModel
+from auvdepth.models.controller import ControllerGains
+from auvdepth.models.ipdt import IPDTModel
+from auvdepth.models.linear import LinearModel
+from auvdepth.simulation.linear import LoadDisturbance, discretize_delayed_zoh, simulate
 
 A14 = [
     [-0.6529, -2.4522, 0.0855, 0.0],

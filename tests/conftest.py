@@ -12,7 +12,7 @@ import pytest
 # (Set NUMBA_CACHE_DIR yourself to reuse one between runs of an unchanged tree.)
 os.environ.setdefault("NUMBA_CACHE_DIR", tempfile.mkdtemp(prefix="auvdepth-numba-"))
 
-from auvdepth.vehicle import Vehicle, load_vehicle
+from auvdepth.models.vehicle import Vehicle, load_vehicle
 
 
 @pytest.fixture(scope="session")

@@ -1,6 +1,6 @@
 """Tests of the batched simulator, auvdepth.batch.
 
-The reference is the single-loop simulator :func:`auvdepth.simulate.simulate` (itself
+The reference is the single-loop simulator :func:`auvdepth.simulation.linear.simulate` (itself
 tested against solve_ivp, fine-step simulation and closed forms in test_simulate.py): the
 batch computes the same sampled-data loop with the same discretisation and update order,
 so per variant the series and metrics agree to rounding. Tolerance 1e-12 relative (the
@@ -17,10 +17,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from auvdepth.controller import ControllerGains
 from auvdepth.errors import InputError, ModelError
-from auvdepth.ipdt import PAPER_IPDT, IPDTModel
-from auvdepth.simulate import simulate
+from auvdepth.models.controller import ControllerGains
+from auvdepth.models.ipdt import PAPER_IPDT, IPDTModel
+from auvdepth.models.linear import LinearModel
+from auvdepth.models.transfer import TransferFunctionModel
 from auvdepth.simulation.batch import (
     BatchMetrics,
     PlantBatch,
@@ -28,9 +29,8 @@ from auvdepth.simulation.batch import (
     discretize_batch,
     simulate_batch,
 )
+from auvdepth.simulation.linear import simulate
 from auvdepth.simulation.zoh import discretize_delayed_zoh
-from auvdepth.statespace import LinearModel
-from auvdepth.transfer import TransferFunctionModel
 
 try:
     import numba  # noqa: F401

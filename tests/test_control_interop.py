@@ -17,11 +17,20 @@ import numpy as np
 import pytest
 
 from auvdepth import ControllerGains, IPDTModel, TransferFunctionModel
+from auvdepth.analysis.frequency import (
+    closed_loop_stable,
+    loop_frequency_response,
+    stability_margins,
+)
 from auvdepth.errors import InputError, ModelError
-from auvdepth.frequency import closed_loop_stable, loop_frequency_response, stability_margins
-from auvdepth.interop import as_plant, from_control, is_control_system, rational_coefficients
-from auvdepth.statespace import build_linear_model
-from auvdepth.transfer import depth_transfer_function, pade_delay, state_space_coefficients
+from auvdepth.models.interop import (
+    as_plant,
+    from_control,
+    is_control_system,
+    rational_coefficients,
+)
+from auvdepth.models.linear import build_linear_model
+from auvdepth.models.transfer import depth_transfer_function, pade_delay, state_space_coefficients
 
 PAPER = IPDTModel(gain=1.47, dead_time=0.5)
 #: Kadam & Tiwari eq. (15) as printed, depth [m] / stern plane [rad], with an input delay
@@ -303,7 +312,8 @@ def test_bad_controller_objects_are_refused():
 def test_import_stays_light():
     """`import auvdepth` and the analysis modules do not import python-control."""
     code = (
-        "import sys, auvdepth, auvdepth.frequency, auvdepth.interop, auvdepth.controller; "
+        "import sys, auvdepth, auvdepth.analysis.frequency, auvdepth.models.interop, "
+        "auvdepth.models.controller; "
         "auvdepth.stability_margins(auvdepth.ControllerGains(kp=1.0), "
         "auvdepth.IPDTModel(1.0, 1.0)); "
         "print('control' in sys.modules)"

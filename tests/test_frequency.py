@@ -1,4 +1,4 @@
-"""Tests of auvdepth.frequency: exact-delay loop response, margins and stability verdict.
+"""Tests of auvdepth.analysis.frequency: exact-delay loop response, margins and stability verdict.
 
 Reference values come from (a) closed forms derived in the test itself for IPDT loops,
 (b) python-control on a high-order Padé approximation of the delay, (c) a fine-step
@@ -21,14 +21,14 @@ from hypothesis import strategies as st
 from scipy.optimize import brentq
 
 from auvdepth import ControllerGains, IPDTModel, TransferFunctionModel
-from auvdepth.errors import InputError, ModelError
-from auvdepth.frequency import (
+from auvdepth.analysis.frequency import (
     Margins,
     closed_loop_stable,
     loop_frequency_response,
     stability_margins,
 )
-from auvdepth.interop import from_control
+from auvdepth.errors import InputError, ModelError
+from auvdepth.models.interop import from_control
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -10,9 +10,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from auvdepth.errors import InputError, ModelError
-from auvdepth.ipdt import IDENTIFICATION_METHODS, PAPER_IPDT, IPDTModel, evaluate_fit, identify
-from auvdepth.paper import printed_linear_model
-from auvdepth.transfer import TransferFunctionModel, depth_transfer_function, step_response
+from auvdepth.models.ipdt import (
+    IDENTIFICATION_METHODS,
+    PAPER_IPDT,
+    IPDTModel,
+    evaluate_fit,
+    identify,
+)
+from auvdepth.models.paper import printed_linear_model
+from auvdepth.models.transfer import TransferFunctionModel, depth_transfer_function, step_response
 
 
 @settings(max_examples=25, deadline=None)

@@ -12,23 +12,20 @@ import pytest
 from scipy.integrate import quad
 from scipy.linalg import expm
 
-from auvdepth.analysis import analyse_model
-from auvdepth.controller import ControllerGains
+from auvdepth.analysis.model import analyse_model
 from auvdepth.errors import InputError, ModelError, VehicleFileError
-from auvdepth.nonlinear import (
-    METHODS,
+from auvdepth.models.controller import ControllerGains
+from auvdepth.models.linear import build_linear_model
+from auvdepth.models.nonlinear import (
     NonlinearModel,
     build_nonlinear_model,
     crossflow_integrals,
     dynamics,
-    find_trim,
-    jacobian_at_trim,
-    simulate_nonlinear,
 )
-from auvdepth.nonlinear_loop import manoeuvre_metrics
-from auvdepth.simulate import simulate
-from auvdepth.statespace import build_linear_model
-from auvdepth.vehicle import Coefficient, load_vehicle
+from auvdepth.models.trim import find_trim, jacobian_at_trim
+from auvdepth.models.vehicle import Coefficient, load_vehicle
+from auvdepth.simulation.linear import simulate
+from auvdepth.simulation.nonlinear import METHODS, manoeuvre_metrics, simulate_nonlinear
 
 PD = ControllerGains(kp=0.2236, kd=0.3401)  # Kadam & Tiwari Table II, A_m = 2
 
@@ -231,7 +228,7 @@ def test_small_free_response_matches_expm(name, convention):
     ("name", "convention"), [("dsrv", "fossen"), ("dsrv", "nondimensional"), ("nps-auv-ii", None)]
 )
 def test_small_closed_loop_matches_linear_simulator(name, convention):
-    """Small steps: the nonlinear loop equals auvdepth.simulate on the linear model (exact
+    """Small steps: the nonlinear loop equals auvdepth.simulation.linear on the linear model (exact
     ZOH, same controller and actuator law) to O(a^2); the difference relative to the step
     size shrinks as the step does."""
     vehicle = load_vehicle(name)
@@ -249,7 +246,8 @@ def test_small_closed_loop_matches_linear_simulator(name, convention):
 
 def test_saturated_pid_with_delay_matches_linear_simulator():
     """Saturation, conditional integration, rate limit, lag and a 3-sample delay all active at
-    a small amplitude (a 0.5 deg travel limit): same discrete laws as auvdepth.simulate."""
+    a small amplitude (a 0.5 deg travel limit): same discrete laws as
+    auvdepth.simulation.linear."""
     vehicle = load_vehicle("dsrv")
     lin = build_linear_model(vehicle, "nondimensional")
     gains = ControllerGains(kp=0.2236, ki=0.02, kd=0.3401, derivative_filter_time=0.1)

@@ -1,4 +1,4 @@
-"""Tests of auvdepth.observer: PD + disturbance observer on IPDT and full depth models.
+"""Tests of auvdepth.design.observer: PD + disturbance observer on IPDT and full depth models.
 
 Expected values come from (a) closed forms derived in the test or the module docstring
 (offset -d_u/Kp of PD, Ki_eq = Kp/(lambda + d), integrated error -d_u/Ki_eq, ramp error
@@ -21,26 +21,23 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from auvdepth.controller import ControllerGains
+from auvdepth.analysis.frequency import Margins, stability_margins
+from auvdepth.design.observer import DisturbanceObserver, observer_loop_frequency_response
+from auvdepth.design.observer_margins import observer_margin_cost, observer_stability_margins
+from auvdepth.design.tuning import tune
 from auvdepth.errors import InputError, ModelError
-from auvdepth.frequency import Margins, stability_margins
-from auvdepth.ipdt import PAPER_IPDT, IPDTModel
-from auvdepth.observer import (
+from auvdepth.models.controller import ControllerGains
+from auvdepth.models.ipdt import PAPER_IPDT, IPDTModel
+from auvdepth.models.linear import LinearModel, build_linear_model
+from auvdepth.models.transfer import TransferFunctionModel, depth_transfer_function
+from auvdepth.simulation.linear import LoadDisturbance, simulate
+from auvdepth.simulation.metrics import permanent_saturation
+from auvdepth.simulation.observer import disturbance_estimate, simulate_with_observer
+from auvdepth.studies.load_rejection import (
     DEFAULT_BUOYANCY_LOAD,
-    DisturbanceObserver,
     compare_load_rejection,
-    disturbance_estimate,
     format_load_rejection,
-    observer_loop_frequency_response,
-    observer_margin_cost,
-    observer_stability_margins,
-    permanent_saturation,
-    simulate_with_observer,
 )
-from auvdepth.simulate import LoadDisturbance, simulate
-from auvdepth.statespace import LinearModel, build_linear_model
-from auvdepth.transfer import TransferFunctionModel, depth_transfer_function
-from auvdepth.tuning import tune
 
 K, D = 1.47, 0.5  # Kadam & Tiwari eq. (18)
 PD = ControllerGains(kp=0.2236, kd=0.3401)  # Table II, Am = 2

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from auvdepth.errors import OutputError
-from auvdepth.report import atomic_output_dir, check_output_dir
+from auvdepth.report.html import atomic_output_dir, check_output_dir
 
 
 def leftovers(folder: Path, keep: str) -> list[str]:
@@ -137,7 +137,7 @@ def test_a_folder_made_by_someone_else_meanwhile_is_not_replaced_without_force(t
 WRITER = textwrap.dedent(
     """
     import sys
-    from auvdepth.report import atomic_output_dir
+    from auvdepth.report.html import atomic_output_dir
 
     target, writer, iterations = sys.argv[1], sys.argv[2], int(sys.argv[3])
     for i in range(iterations):

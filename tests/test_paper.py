@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from auvdepth.paper import (
+from auvdepth.models.paper import (
     PRINTED_EQ15_DEN,
     PRINTED_EQ15_NUM,
     PRINTED_EQ17_NUM,

@@ -5,18 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvdepth.controller import ControllerGains
-from auvdepth.ipdt import PAPER_IPDT, IPDTModel, evaluate_fit
-from auvdepth.plotting import (
+from auvdepth.models.controller import ControllerGains
+from auvdepth.models.ipdt import PAPER_IPDT, IPDTModel, evaluate_fit
+from auvdepth.models.linear import build_linear_model
+from auvdepth.models.transfer import TransferFunctionModel
+from auvdepth.report.figures import (
     figure_bode,
     figure_identification,
     figure_states,
     figure_step,
     save_figure,
 )
-from auvdepth.simulate import simulate
-from auvdepth.statespace import build_linear_model
-from auvdepth.transfer import TransferFunctionModel
+from auvdepth.simulation.linear import simulate
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +62,7 @@ def test_states_figure_skips_ipdt(runs):
 
 
 def test_bode_figure_marks_margins():
-    from auvdepth.frequency import loop_frequency_response, stability_margins
+    from auvdepth.analysis.frequency import loop_frequency_response, stability_margins
 
     g = ControllerGains(kp=0.2236, kd=0.3401)
     w = np.logspace(-2, 2, 400)

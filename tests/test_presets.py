@@ -9,12 +9,16 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from auvdepth.analysis import analyse_model, compare_conventions, load_depth_transfer_function
+from auvdepth.analysis.model import (
+    analyse_model,
+    compare_conventions,
+    load_depth_transfer_function,
+)
 from auvdepth.cli import main
 from auvdepth.errors import ModelError, VehicleFileError
-from auvdepth.ipdt import identify
-from auvdepth.statespace import build_linear_model
-from auvdepth.vehicle import (
+from auvdepth.models.ipdt import identify
+from auvdepth.models.linear import build_linear_model
+from auvdepth.models.vehicle import (
     NONLINEAR_TERMS,
     REQUIRED_COEFFICIENTS,
     list_presets,
@@ -354,7 +358,7 @@ def test_toml_syntax_error_names_the_line():
 
 def test_preset_files_are_valid_when_edited_in_place(tmp_path):
     """A copy of a preset is a valid user file; breaking a nonlinear term is caught."""
-    text = resources.files("auvdepth").joinpath("presets/remus-100.toml").read_text("utf-8")
+    text = resources.files("auvdepth.models").joinpath("presets/remus-100.toml").read_text("utf-8")
     path = tmp_path / "mine.toml"
     path.write_text(text, encoding="utf-8")
     assert load_vehicle(str(path)).name == "remus-100"

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from auvdepth.cli import main
-from auvdepth.paper import PRINTED_TABLE_II
+from auvdepth.models.paper import PRINTED_TABLE_II
 
 FIGURES = [
     "fig2_ipdt_approximation",
@@ -121,9 +121,10 @@ def test_refuses_existing_and_force(out, capsys, tmp_path):
     assert "is a file" in capsys.readouterr().err
 
 
-def test_failure_leaves_no_half_report(tmp_path, monkeypatch):
-    """A failure part-way through the figures leaves the old folder as it was."""
-    import auvdepth.plotting as plotting
+def test_failure_leaves_no_half_report(tmp_path, monkeypatch, capsys):
+    """A failure part-way through the figures (a full disk) is one line, and the old folder
+    is left as it was."""
+    import auvdepth.report.figures as plotting
 
     real = plotting.save_figure
     calls = []
@@ -138,8 +139,9 @@ def test_failure_leaves_no_half_report(tmp_path, monkeypatch):
     target = tmp_path / "o"
     target.mkdir()
     (target / "old.txt").write_text("previous run")
-    with pytest.raises(OSError):
-        main(["reproduce", "--out", str(target), "--force", "--quiet", "--dt", "0.05"])
+    code = main(["reproduce", "--out", str(target), "--force", "--quiet", "--dt", "0.05"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "No space left on device" in err
     assert len(calls) == 3
     assert [p.name for p in tmp_path.iterdir()] == ["o"]  # no temporary folder left
     assert [p.name for p in target.iterdir()] == ["old.txt"]

@@ -1,4 +1,4 @@
-"""Tests of the robustness study (auvdepth.robustness, auvdepth.uncertainty).
+"""Tests of the robustness study (auvdepth.studies.robustness, auvdepth.models.uncertainty).
 
 References: the single-loop simulator and statespace.build_linear_model (independent,
 per-variant computations of what the batched, vectorised study does); the seeded streams
@@ -20,14 +20,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from auvdepth.controller import ControllerGains
 from auvdepth.errors import InputError, OutputError
-from auvdepth.ipdt import IPDTModel
-from auvdepth.robustness import format_robustness, robustness_study, run_robustness
-from auvdepth.robustness_report import figure_envelope, figure_histograms
-from auvdepth.simulate import simulate
-from auvdepth.statespace import CONVENTIONS, build_linear_model
-from auvdepth.uncertainty import (
+from auvdepth.models.controller import ControllerGains
+from auvdepth.models.ipdt import IPDTModel
+from auvdepth.models.linear import CONVENTIONS, build_linear_model
+from auvdepth.models.uncertainty import (
     SAMPLING_BLOCK,
     Uncertainty,
     _perturbed_vehicle,
@@ -35,7 +32,10 @@ from auvdepth.uncertainty import (
     perturbation_factors,
     uniform_draws,
 )
-from auvdepth.vehicle import list_presets, load_vehicle
+from auvdepth.models.vehicle import list_presets, load_vehicle
+from auvdepth.report.robustness import figure_envelope, figure_histograms
+from auvdepth.simulation.linear import simulate
+from auvdepth.studies.robustness import format_robustness, robustness_study, run_robustness
 
 try:
     import distributed  # noqa: F401
@@ -185,7 +185,7 @@ def test_unstable_variants_are_counted():
     assert np.all(r.metrics.diverged[prod > 2.1])  # fast exponential growth
     assert not np.any(r.metrics.diverged[prod < 1.0])  # stable variants never diverge
     assert r.summary()["iae"]["count"] == int(np.sum(~r.metrics.diverged))
-    if "auvdepth.frequency" in sys.modules or _has_frequency():
+    if "auvdepth.analysis.frequency" in sys.modules or _has_frequency():
         stable = r.margins["stable"]
         clear = np.abs(prod[:100] - 1.0) > 0.01
         np.testing.assert_array_equal(stable[:100][clear], (prod[:100] < 1.0)[clear])
@@ -194,14 +194,14 @@ def test_unstable_variants_are_counted():
 
 def _has_frequency():
     try:
-        import auvdepth.frequency  # noqa: F401
+        import auvdepth.analysis.frequency  # noqa: F401
     except ImportError:
         return False
     return True
 
 
 def test_margins_on_a_subsample():
-    pytest.importorskip("auvdepth.frequency")
+    pytest.importorskip("auvdepth.analysis.frequency")
     r = robustness_study(
         "kadam-tiwari",
         "paper",
@@ -210,7 +210,7 @@ def test_margins_on_a_subsample():
         model="ipdt",
         **(FAST | {"margin_samples": 25}),
     )
-    from auvdepth.frequency import stability_margins
+    from auvdepth.analysis.frequency import stability_margins
 
     gm = r.margins["gain_margin"]
     assert gm.shape == (25,) and np.all(np.isfinite(gm))
@@ -386,7 +386,7 @@ def test_interrupted_run_leaves_no_output(tmp_path):
 
 
 def test_interrupt_while_writing_leaves_no_output(tmp_path, monkeypatch):
-    import auvdepth.robustness_report as output
+    import auvdepth.report.robustness as output
 
     def interrupted(result):
         raise KeyboardInterrupt
@@ -439,7 +439,7 @@ def test_run_robustness_checks_percent_spreads(pct, match):
 
 
 def test_text_report_lists_design_fractions_and_percentiles():
-    from auvdepth._format import fmt
+    from auvdepth.textformat import fmt
 
     r = robustness_study("kadam-tiwari", "paper", samples=50, spread=0.3, **FAST)
     text = format_robustness(r)

@@ -1,4 +1,4 @@
-"""Tests of the sampled-data closed-loop simulator, auvdepth.simulate.
+"""Tests of the sampled-data closed-loop simulator, auvdepth.simulation.linear.
 
 Reference values come from closed forms (integrator recursions, first-order step responses,
 steady-state offsets of a loop with an integrating plant) and from independent integrators
@@ -20,18 +20,18 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.signal import cont2discrete
 
-from auvdepth.controller import ControllerGains
 from auvdepth.errors import InputError, ModelError, OutputError
-from auvdepth.ipdt import IPDTModel
-from auvdepth.simulate import (
+from auvdepth.models.controller import ControllerGains
+from auvdepth.models.ipdt import IPDTModel
+from auvdepth.models.linear import LinearModel
+from auvdepth.models.transfer import TransferFunctionModel
+from auvdepth.simulation.linear import (
     DEFAULT_SATURATION,
     LoadDisturbance,
     discretize_delayed_zoh,
     simulate,
     step_metrics,
 )
-from auvdepth.statespace import LinearModel
-from auvdepth.transfer import TransferFunctionModel
 
 # Kadam & Tiwari eq. (14), as printed; x = [w, q, theta, z], u = delta_s.
 A14 = np.array(

@@ -8,9 +8,9 @@ import pytest
 from scipy import signal
 
 from auvdepth.errors import ModelError
-from auvdepth.paper import printed_linear_model
-from auvdepth.statespace import build_linear_model
-from auvdepth.transfer import (
+from auvdepth.models.linear import build_linear_model
+from auvdepth.models.paper import printed_linear_model
+from auvdepth.models.transfer import (
     TransferFunctionModel,
     depth_transfer_function,
     split_integrator,

@@ -1,4 +1,4 @@
-"""Tests of auvdepth.tuning: rule registry, the paper's rule, the exact gain-margin rule,
+"""Tests of auvdepth.design.tuning: rule registry, the paper's rule, the exact gain-margin rule,
 published IPDT rules, and the comparison table.
 
 "As printed" values (Table II) are kept apart from recomputed ones (achieved margins).
@@ -15,9 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from auvdepth import ControllerGains, IPDTModel, TransferFunctionModel
-from auvdepth.errors import InfeasibleSpecificationError, InputError, ModelError
-from auvdepth.frequency import stability_margins
-from auvdepth.tuning import (
+from auvdepth.analysis.frequency import stability_margins
+from auvdepth.design.tuning import (
     RULES,
     ComparisonRow,
     TuningResult,
@@ -29,6 +28,7 @@ from auvdepth.tuning import (
     rule_names,
     tune,
 )
+from auvdepth.errors import InfeasibleSpecificationError, InputError, ModelError
 
 PAPER = IPDTModel(gain=1.47, dead_time=0.5)
 EQ15 = TransferFunctionModel([1.4147, 25.4301, 22.5863], [1.0, 3.7838, 54.634, 28.8957, 0.0])

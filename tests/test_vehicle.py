@@ -14,7 +14,7 @@ import pytest
 
 from auvdepth.cli import main
 from auvdepth.errors import VehicleFileError
-from auvdepth.vehicle import (
+from auvdepth.models.vehicle import (
     MAX_FILE_BYTES,
     REQUIRED_COEFFICIENTS,
     list_presets,
@@ -22,7 +22,7 @@ from auvdepth.vehicle import (
     parse_vehicle,
 )
 
-PRESET = Path(__file__).parents[1] / "src" / "auvdepth" / "presets" / "kadam-tiwari.toml"
+PRESET = Path(__file__).parents[1] / "src/auvdepth/models/presets/kadam-tiwari.toml"
 FIXTURES = Path(__file__).parent / "fixtures" / "vehicles"
 
 # Kadam & Tiwari, Table I, as printed.

@@ -1,4 +1,4 @@
-"""Design verification, IPDT design -> linear -> nonlinear model (auvdepth.verify)."""
+"""Design verification, IPDT design -> linear -> nonlinear model (auvdepth.studies.verify)."""
 
 from __future__ import annotations
 
@@ -8,11 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from auvdepth import verify, verify_report
 from auvdepth.errors import InputError, ModelError, OutputError, VehicleFileError
-from auvdepth.paper import PRINTED_TABLE_II
-from auvdepth.vehicle import list_presets
-from auvdepth.verify import (
+from auvdepth.models.paper import PRINTED_TABLE_II
+from auvdepth.models.vehicle import list_presets
+from auvdepth.report import verify as verify_report
+from auvdepth.studies import verify
+from auvdepth.studies.verify import (
     figure_verification,
     run_verification,
     verify_paper_designs,

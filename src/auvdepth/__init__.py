@@ -3,11 +3,12 @@
 Built around Kadam & Tiwari, "A simplified approach to tune PD controller for the depth
 control of an autonomous underwater vehicle", with exact time-delay analysis.
 
-The pipeline, one module per step: :mod:`~auvdepth.vehicle` (coefficients with provenance),
-:mod:`~auvdepth.statespace` (eqs. 5-14), :mod:`~auvdepth.transfer` (eqs. 15-17),
-:mod:`~auvdepth.ipdt` (eq. 18), :mod:`~auvdepth.frequency` (exact-delay margins),
-:mod:`~auvdepth.tuning` (eqs. 20-21 and published rules), :mod:`~auvdepth.simulate`,
-:mod:`~auvdepth.study` (the whole paper) and :mod:`~auvdepth.report`.
+The pipeline, one module per step: :mod:`~auvdepth.models.vehicle` (coefficients with provenance),
+:mod:`~auvdepth.models.linear` (eqs. 5-14), :mod:`~auvdepth.models.transfer` (eqs. 15-17),
+:mod:`~auvdepth.models.ipdt` (eq. 18), :mod:`~auvdepth.analysis.frequency` (exact-delay margins),
+:mod:`~auvdepth.design.tuning` (eqs. 20-21 and published rules),
+:mod:`~auvdepth.simulation.linear`,
+:mod:`~auvdepth.studies.paper` (the whole paper) and :mod:`~auvdepth.report.html`.
 """
 
 from __future__ import annotations
@@ -20,39 +21,43 @@ from typing import TYPE_CHECKING, Any
 # Public names, imported on first use (PEP 562) so that `auvdepth --help` and the light
 # commands do not pay for scipy's import.
 _EXPORTS = {
-    "ControllerGains": "controller",
+    "ControllerGains": "models.controller",
     "AuvdepthError": "errors",
-    "Margins": "frequency",
-    "stability_margins": "frequency",
-    "PAPER_IPDT": "ipdt",
-    "IPDTModel": "ipdt",
-    "identify": "ipdt",
-    "LoadDisturbance": "simulate",
-    "SimulationResult": "simulate",
-    "simulate": "simulate",
-    "LinearModel": "statespace",
-    "build_linear_model": "statespace",
-    "TransferFunctionModel": "transfer",
-    "depth_transfer_function": "transfer",
-    "split_integrator": "transfer",
-    "compare_rules": "tuning",
-    "rule_names": "tuning",
-    "tune": "tuning",
-    "Vehicle": "vehicle",
-    "list_presets": "vehicle",
-    "load_vehicle": "vehicle",
+    "Margins": "analysis.frequency",
+    "stability_margins": "analysis.frequency",
+    "PAPER_IPDT": "models.ipdt",
+    "IPDTModel": "models.ipdt",
+    "identify": "models.ipdt",
+    "LoadDisturbance": "simulation.linear",
+    "SimulationResult": "simulation.linear",
+    "simulate": "simulation.linear",
+    "LinearModel": "models.linear",
+    "build_linear_model": "models.linear",
+    "TransferFunctionModel": "models.transfer",
+    "depth_transfer_function": "models.transfer",
+    "split_integrator": "models.transfer",
+    "compare_rules": "design.tuning",
+    "rule_names": "design.tuning",
+    "tune": "design.tuning",
+    "Vehicle": "models.vehicle",
+    "list_presets": "models.vehicle",
+    "load_vehicle": "models.vehicle",
 }
 
 if TYPE_CHECKING:
-    from .controller import ControllerGains
-    from .errors import AuvdepthError
-    from .frequency import Margins, stability_margins
-    from .ipdt import PAPER_IPDT, IPDTModel, identify
-    from .simulate import LoadDisturbance, SimulationResult, simulate
-    from .statespace import LinearModel, build_linear_model
-    from .transfer import TransferFunctionModel, depth_transfer_function, split_integrator
-    from .tuning import compare_rules, rule_names, tune
-    from .vehicle import Vehicle, list_presets, load_vehicle
+    from auvdepth.analysis.frequency import Margins, stability_margins
+    from auvdepth.design.tuning import compare_rules, rule_names, tune
+    from auvdepth.errors import AuvdepthError
+    from auvdepth.models.controller import ControllerGains
+    from auvdepth.models.ipdt import PAPER_IPDT, IPDTModel, identify
+    from auvdepth.models.linear import LinearModel, build_linear_model
+    from auvdepth.models.transfer import (
+        TransferFunctionModel,
+        depth_transfer_function,
+        split_integrator,
+    )
+    from auvdepth.models.vehicle import Vehicle, list_presets, load_vehicle
+    from auvdepth.simulation.linear import LoadDisturbance, SimulationResult, simulate
 
 
 def __getattr__(name: str) -> Any:

@@ -17,9 +17,9 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from types import FrameType
 
-from .. import __version__
-from ..errors import AuvdepthError
-from ._common import _Parser, parse_commands, parse_disturbance
+from auvdepth import __version__
+from auvdepth.cli._common import _Parser, parse_commands, parse_disturbance
+from auvdepth.errors import AuvdepthError
 
 __all__ = ["build_parser", "main", "parse_commands", "parse_disturbance"]
 
@@ -32,7 +32,7 @@ class _Terminated(KeyboardInterrupt):
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``auvdepth`` command."""
-    from . import design, model, robustness, run, verify
+    from auvdepth.cli import design, model, robustness, run, verify
 
     parser = _Parser(
         prog="auvdepth",

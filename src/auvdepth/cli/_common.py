@@ -33,7 +33,7 @@ def _vehicle_arg(p: argparse.ArgumentParser, default: str | None = "kadam-tiwari
 
 
 def _convention_arg(p: argparse.ArgumentParser) -> None:
-    from ..statespace import CONVENTIONS
+    from auvdepth.models.linear import CONVENTIONS
 
     p.add_argument(
         "--convention",
@@ -67,8 +67,8 @@ def parse_disturbance(spec: str) -> Any:
     """
     import math
 
-    from ..errors import InputError
-    from ..simulate import LoadDisturbance
+    from auvdepth.errors import InputError
+    from auvdepth.simulation.linear import LoadDisturbance
 
     usage = (
         f"malformed --disturbance {spec!r}; use constant:DEG, step:DEG@SECONDS or "
@@ -100,7 +100,7 @@ def parse_commands(text: str) -> list[tuple[float, float]]:
     """Parse ``TIME:DEPTH,TIME:DEPTH,...`` [s, m] or a CSV file path with time,depth rows."""
     from pathlib import Path
 
-    from ..errors import InputError
+    from auvdepth.errors import InputError
 
     path = Path(text)
     pairs: list[tuple[float, float]] = []
@@ -144,8 +144,8 @@ def parse_commands(text: str) -> list[tuple[float, float]]:
 
 def _ipdt_from_args(args: argparse.Namespace) -> Any:
     """The IPDT model of --gain/--dead-time, or None when neither is given."""
-    from ..errors import InputError
-    from ..ipdt import IPDTModel
+    from auvdepth.errors import InputError
+    from auvdepth.models.ipdt import IPDTModel
 
     if (args.gain is None) != (args.dead_time is None):
         raise InputError("give both --gain and --dead-time for an IPDT plant, or neither")
@@ -154,7 +154,7 @@ def _ipdt_from_args(args: argparse.Namespace) -> Any:
 
 def _plant_from_args(args: argparse.Namespace) -> tuple[Any, str]:
     """The plant of a command: an IPDT model (--gain/--dead-time) or a vehicle model."""
-    from ..analysis import analyse_model
+    from auvdepth.analysis.model import analyse_model
 
     ipdt = _ipdt_from_args(args)
     if ipdt is not None:
@@ -164,8 +164,8 @@ def _plant_from_args(args: argparse.Namespace) -> tuple[Any, str]:
 
 def _ipdt_for_tuning(args: argparse.Namespace) -> Any:
     """--gain/--dead-time, else the --fit-method IPDT fit of the vehicle."""
-    from ..analysis import load_depth_transfer_function
-    from ..ipdt import identify
+    from auvdepth.analysis.model import load_depth_transfer_function
+    from auvdepth.models.ipdt import identify
 
     ipdt = _ipdt_from_args(args)
     if ipdt is not None:
@@ -177,14 +177,14 @@ def _ipdt_for_tuning(args: argparse.Namespace) -> Any:
 def _gains_from_args(args: argparse.Namespace) -> tuple[Any, list[str]]:
     import math
 
-    from ..controller import ControllerGains
-    from ..errors import InputError
+    from auvdepth.errors import InputError
+    from auvdepth.models.controller import ControllerGains
 
     notes: list[str] = []
     if args.rule is not None:
         if args.kp is not None or args.kd is not None or args.ki is not None:
             raise InputError("give either --rule or --kp/--ki/--kd, not both")
-        from ..tuning import tune
+        from auvdepth.design.tuning import tune
 
         ipdt = _ipdt_for_tuning(args)
         pm = None if args.phase_margin_deg is None else math.radians(args.phase_margin_deg)
@@ -218,7 +218,7 @@ def _output_file(path: str) -> Path:
     import os
     import stat
 
-    from ..errors import OutputError
+    from auvdepth.errors import OutputError
 
     if not path:
         raise OutputError("an output file name is empty; give a file path such as run.csv")
@@ -247,7 +247,7 @@ def _atomic_write(path: str, write: Callable[[str], None]) -> None:
     import os
     import tempfile
 
-    from ..errors import OutputError
+    from auvdepth.errors import OutputError
 
     target = _output_file(path)
     try:
@@ -273,7 +273,7 @@ def _check_writable(path: str) -> None:
 def _fig_format(path: str) -> str:
     from pathlib import Path
 
-    from ..errors import OutputError
+    from auvdepth.errors import OutputError
 
     ext = Path(path).suffix.lower().lstrip(".")
     if ext not in ("png", "svg", "pdf"):
@@ -282,11 +282,11 @@ def _fig_format(path: str) -> str:
 
 
 def _check_out_folder(out: str | None, force: bool) -> None:
-    """Check an --out folder before the work (see :func:`auvdepth.report.check_output_dir`):
+    """Check an --out folder before the work (see :func:`auvdepth.report.html.check_output_dir`):
     not a file or device, not existing without --force, creatable."""
     if out is None:
         return
-    from ..report import check_output_dir
+    from auvdepth.report.html import check_output_dir
 
     check_output_dir(out, force)
 
@@ -318,7 +318,7 @@ def _tune_plant_args(p: argparse.ArgumentParser, fit: bool = True) -> None:
     _convention_arg(p)
     _speed_arg(p)
     if fit:
-        from ..ipdt import IDENTIFICATION_METHODS
+        from auvdepth.models.ipdt import IDENTIFICATION_METHODS
 
         p.add_argument(
             "--fit-method",
@@ -359,7 +359,7 @@ def _rule_args(p: argparse.ArgumentParser, required: bool = False) -> None:
         metavar="PM",
         help="phase-margin specification [deg] for rules that take one",
     )
-    from ..ipdt import IDENTIFICATION_METHODS
+    from auvdepth.models.ipdt import IDENTIFICATION_METHODS
 
     p.add_argument(
         "--fit-method",

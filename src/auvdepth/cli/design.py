@@ -6,15 +6,15 @@ import argparse
 import sys
 from typing import Any
 
-from .._format import dumps, fmt, table
-from ._common import _ipdt_from_args, _json_arg, _out, _tune_plant_args
+from auvdepth.cli._common import _ipdt_from_args, _json_arg, _out, _tune_plant_args
+from auvdepth.textformat import dumps, fmt, table
 
 
 # ------------------------------------------------------------------------ tune/margins
 def _tuning_plant(args: argparse.Namespace) -> tuple[Any, Any, str]:
     """(IPDT model, full model or None, description) for tune/margins."""
-    from ..analysis import load_depth_transfer_function
-    from ..ipdt import PAPER_IPDT, identify
+    from auvdepth.analysis.model import load_depth_transfer_function
+    from auvdepth.models.ipdt import PAPER_IPDT, identify
 
     ipdt = _ipdt_from_args(args)
     full = None
@@ -51,7 +51,7 @@ def _print_margins(title: str, m: Any) -> None:
 def _cmd_tune(args: argparse.Namespace) -> int:
     import math
 
-    from ..tuning import RULES, compare_rules, tune
+    from auvdepth.design.tuning import RULES, compare_rules, tune
 
     if args.list:
         if args.json:
@@ -110,7 +110,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
                 _out(f"warning ({r.rule}): {w}")
         return 0
     if args.rule is None:
-        from ..errors import InputError
+        from auvdepth.errors import InputError
 
         raise InputError("give --rule NAME (see 'auvdepth tune --list') or --compare")
     pm = None if args.phase_margin_deg is None else math.radians(args.phase_margin_deg)
@@ -123,7 +123,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     )
     full_m = None
     if full is not None:
-        from ..frequency import stability_margins
+        from auvdepth.analysis.frequency import stability_margins
 
         full_m = stability_margins(res.gains, full)
     if args.json:
@@ -158,9 +158,9 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_margins(args: argparse.Namespace) -> int:
-    from ..controller import ControllerGains
-    from ..errors import InputError
-    from ..frequency import stability_margins
+    from auvdepth.analysis.frequency import stability_margins
+    from auvdepth.errors import InputError
+    from auvdepth.models.controller import ControllerGains
 
     ipdt = _ipdt_from_args(args)
     if ipdt is None and args.vehicle is None:
@@ -172,11 +172,11 @@ def _cmd_margins(args: argparse.Namespace) -> int:
     if ipdt is not None:
         results.append(("IPDT model", stability_margins(gains, ipdt)))
     if args.vehicle is not None:
-        from ..analysis import load_depth_transfer_function
+        from auvdepth.analysis.model import load_depth_transfer_function
 
         tf = load_depth_transfer_function(args.vehicle, args.convention, args.speed)
         if args.extra_delay:
-            from ..transfer import TransferFunctionModel
+            from auvdepth.models.transfer import TransferFunctionModel
 
             tf = TransferFunctionModel(
                 tf.num, tf.den, input_delay=args.extra_delay, label=tf.label
@@ -198,7 +198,7 @@ def _cmd_margins(args: argparse.Namespace) -> int:
 
 def register(sub: Any) -> None:
     """Add this module's subcommands to the ``auvdepth`` parser."""
-    from ..tuning import RULES as _RULES
+    from auvdepth.design.tuning import RULES as _RULES
 
     p = sub.add_parser(
         "tune",

@@ -5,13 +5,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from .._format import dumps, fmt, matrix, poly, table
-from ._common import _convention_arg, _json_arg, _out, _speed_arg, _vehicle_arg
+from auvdepth.cli._common import _convention_arg, _json_arg, _out, _speed_arg, _vehicle_arg
+from auvdepth.textformat import dumps, fmt, matrix, poly, table
 
 
 # ---------------------------------------------------------------------------- presets
 def _cmd_presets(args: argparse.Namespace) -> int:
-    from ..vehicle import list_presets, load_vehicle
+    from auvdepth.models.vehicle import list_presets, load_vehicle
 
     vehicles = [load_vehicle(n) for n in list_presets()]
     if args.json:
@@ -28,7 +28,7 @@ def _cmd_presets(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------------------ model
 def _cmd_model(args: argparse.Namespace) -> int:
-    from ..analysis import analyse_model, compare_conventions
+    from auvdepth.analysis.model import analyse_model, compare_conventions
 
     if args.compare_conventions:
         rows = compare_conventions(args.vehicle, args.speed)
@@ -111,8 +111,8 @@ def _cmd_model(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------------- identify
 def _cmd_identify(args: argparse.Namespace) -> int:
-    from ..analysis import load_depth_transfer_function
-    from ..ipdt import IDENTIFICATION_METHODS, identify
+    from auvdepth.analysis.model import load_depth_transfer_function
+    from auvdepth.models.ipdt import IDENTIFICATION_METHODS, identify
 
     tf = load_depth_transfer_function(args.vehicle, args.convention, args.speed)
     methods = list(IDENTIFICATION_METHODS) if args.method == "all" else [args.method]
@@ -161,7 +161,7 @@ def register(sub: Any) -> None:
     _json_arg(p)
     p.set_defaults(handler=_cmd_model)
 
-    from ..ipdt import IDENTIFICATION_METHODS
+    from auvdepth.models.ipdt import IDENTIFICATION_METHODS
 
     p = sub.add_parser(
         "identify",

@@ -6,14 +6,14 @@ import argparse
 import sys
 from typing import Any
 
-from .._format import dumps
-from ._common import _check_out_folder, _convention_arg, _json_arg, _out, _vehicle_arg
+from auvdepth.cli._common import _check_out_folder, _convention_arg, _json_arg, _out, _vehicle_arg
+from auvdepth.textformat import dumps
 
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
-    from ..robustness import format_robustness, run_robustness
-    from ..scaleout import check_dask_address, check_dask_timeout
-    from ..simulation.batch import default_backend
+    from auvdepth.simulation.batch import default_backend
+    from auvdepth.studies.robustness import format_robustness, run_robustness
+    from auvdepth.studies.scaleout import check_dask_address, check_dask_timeout
 
     _check_out_folder(args.out, args.force)  # before the work, not after it
     check_dask_timeout(args.dask_timeout)
@@ -53,7 +53,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
 
 def register(sub: Any) -> None:
     """Add ``robustness`` to the ``auvdepth`` parser."""
-    from ..tuning import rule_names
+    from auvdepth.design.tuning import rule_names
 
     p = sub.add_parser(
         "robustness",

@@ -6,8 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from .._format import dumps, fmt, table
-from ._common import (
+from auvdepth.cli._common import (
     _atomic_write,
     _check_writable,
     _convention_arg,
@@ -24,10 +23,11 @@ from ._common import (
     parse_commands,
     parse_disturbance,
 )
+from auvdepth.textformat import dumps, fmt, table
 
 
 def _full_tf(model: Any) -> Any:
-    from ..transfer import depth_transfer_function
+    from auvdepth.models.transfer import depth_transfer_function
 
     return depth_transfer_function(model)
 
@@ -35,7 +35,7 @@ def _full_tf(model: Any) -> Any:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import math
 
-    from ..simulate import simulate
+    from auvdepth.simulation.linear import simulate
 
     for path in (args.csv, args.plot, args.plot_states):
         if path is not None:
@@ -50,14 +50,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.saturation_deg is not None:
         saturation: float | None = math.radians(args.saturation_deg)
     elif kind == "linear":
-        from ..vehicle import load_vehicle
+        from auvdepth.models.vehicle import load_vehicle
 
         saturation = load_vehicle(args.vehicle).stern_plane_limit
     else:
         saturation = math.radians(30.0)
     if args.no_saturation:
         saturation = None
-    from .._validation import positive
+    from auvdepth.validation import positive
 
     if saturation is not None:
         positive("--saturation-deg", saturation, "give a positive travel limit")
@@ -65,10 +65,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     run: Any = simulate
     observer_info: dict[str, Any] | None = None
     if args.observer is not None:
-        from ..frequency import stability_margins
-        from ..observer import DisturbanceObserver
-        from ..observer_margins import observer_stability_margins
-        from ..observer_simulation import simulate_with_observer
+        from auvdepth.analysis.frequency import stability_margins
+        from auvdepth.design.observer import DisturbanceObserver
+        from auvdepth.design.observer_margins import observer_stability_margins
+        from auvdepth.simulation.observer import simulate_with_observer
 
         nominal = _ipdt_for_tuning(args)
         obs = DisturbanceObserver.from_ipdt(nominal, args.observer)
@@ -109,7 +109,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.csv is not None:
         _atomic_write(args.csv, result.write_csv)
     if args.plot is not None:
-        from ..plotting import figure_states, figure_step
+        from auvdepth.report.figures import figure_states, figure_step
 
         fig = figure_step({"depth": result}, "auvdepth simulate")
         _atomic_write(args.plot, lambda p: fig.savefig(p, dpi=130, format=_fig_format(args.plot)))
@@ -155,9 +155,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     import math
     import time
 
-    from .._validation import positive
-    from ..report_paper import write_reproduction
-    from ..study import run_paper_study
+    from auvdepth.report.paper import write_reproduction
+    from auvdepth.studies.paper import run_paper_study
+    from auvdepth.validation import positive
 
     positive("--dt", args.dt)
     positive("--t-end", args.t_end)
@@ -367,7 +367,7 @@ def register(sub: Any) -> None:
         help="output folder (default: auvdepth-reproduce); must not exist",
     )
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
-    from ..ipdt import IDENTIFICATION_METHODS as _METHODS
+    from auvdepth.models.ipdt import IDENTIFICATION_METHODS as _METHODS
 
     p.add_argument(
         "--fit-method",

@@ -8,8 +8,7 @@ import sys
 import time
 from typing import Any
 
-from .._format import dumps
-from ._common import (
+from auvdepth.cli._common import (
     _check_out_folder,
     _convention_arg,
     _json_arg,
@@ -18,11 +17,12 @@ from ._common import (
     _speed_arg,
     _vehicle_arg,
 )
+from auvdepth.textformat import dumps
 
 
 def _saturation(text: str | None) -> float | None:
     """``--saturation-deg``: degrees, or ``none`` for no limit; None: the vehicle's."""
-    from .._validation import positive
+    from auvdepth.validation import positive
 
     if text is None:
         return None
@@ -31,7 +31,7 @@ def _saturation(text: str | None) -> float | None:
     try:
         value = float(text)
     except ValueError:
-        from ..errors import InputError
+        from auvdepth.errors import InputError
 
         raise InputError(
             f"--saturation-deg must be a number of degrees or 'none', got {text!r}"
@@ -40,7 +40,7 @@ def _saturation(text: str | None) -> float | None:
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
-    from ..verify import run_verification, verify_paper_designs, write_verification
+    from auvdepth.studies.verify import run_verification, verify_paper_designs, write_verification
 
     _check_out_folder(args.out, args.force)  # before the work, not after it
     start = time.perf_counter()
@@ -61,7 +61,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
             _out("\n".join(paper.summary()))
         return 0
     if args.rule is None:
-        from ..errors import InputError
+        from auvdepth.errors import InputError
 
         raise InputError("give --rule NAME (see 'auvdepth tune --list') or --paper-designs")
     result = run_verification(

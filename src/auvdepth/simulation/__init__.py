@@ -1,1 +1,2 @@
-"""Simulators of the sampled-data depth loop: the one loop law, its plants and batches."""
+"""Simulation: the one sampled-data loop law, the linear (exact ZOH) and nonlinear (RK4)
+simulators, batches of variants, their inputs and step metrics."""

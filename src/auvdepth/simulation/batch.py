@@ -1,6 +1,6 @@
 """Batched closed-loop simulation: N sampled-data depth loops at once.
 
-The loop of :func:`auvdepth.simulate.simulate` (:func:`auvdepth.simulation.loop.run_loop`)
+The loop of :func:`auvdepth.simulation.linear.simulate` (:func:`auvdepth.simulation.loop.run_loop`)
 for N linear plant variants that share the controller, actuator and reference; each variant
 has its own A, B and input delay, discretised exactly (:func:`discretize_batch`). The step
 metrics are streamed inside the loop (no (N, samples) array is stored); full trajectories
@@ -28,14 +28,19 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..controller import ControllerGains
-from ..errors import InputError, ModelError
-from ..inputs import Reference, setup_run
-from ..jit import numba_available
-from ..metrics import StepMetrics
-from ..observer import DisturbanceObserver
-from ..simulate import DEFAULT_SATURATION, Plant, as_state_space, discretize_observer, readonly
-from .loop import (
+from auvdepth.design.observer import DisturbanceObserver
+from auvdepth.errors import InputError, ModelError
+from auvdepth.jit import numba_available
+from auvdepth.models.controller import ControllerGains
+from auvdepth.simulation.inputs import Reference, setup_run
+from auvdepth.simulation.linear import (
+    DEFAULT_SATURATION,
+    Plant,
+    as_state_space,
+    discretize_observer,
+    readonly,
+)
+from auvdepth.simulation.loop import (
     LINEAR,
     N_ACCUMULATORS,
     N_CONTROLLER_STATES,
@@ -49,8 +54,9 @@ from .loop import (
     metrics_update,
     run_lanes_compiled,
 )
-from .loop import METRIC_NAMES as _STEP_METRICS
-from .zoh import GRID_TOLERANCE, BatchDiscretization, discretize_batch
+from auvdepth.simulation.loop import METRIC_NAMES as _STEP_METRICS
+from auvdepth.simulation.metrics import StepMetrics
+from auvdepth.simulation.zoh import GRID_TOLERANCE, BatchDiscretization, discretize_batch
 
 __all__ = [
     "BACKENDS",
@@ -194,7 +200,7 @@ class PlantBatch:
         """Stack IPDT, linear or transfer-function models of one structure.
 
         ``extra_delay`` [s] is added to each plant's own input delay, as in
-        :func:`auvdepth.simulate.simulate`.
+        :func:`auvdepth.simulation.linear.simulate`.
         """
         if len(plants) == 0:
             raise InputError("give at least one plant")
@@ -249,7 +255,7 @@ class BatchMetrics:
     divergence_time : ndarray
         When it did [s]; NaN otherwise.
 
-    See :class:`auvdepth.metrics.StepMetrics` for the definitions (one definition:
+    See :class:`auvdepth.simulation.metrics.StepMetrics` for the definitions (one definition:
     :func:`auvdepth.simulation.loop.metrics_update`).
     """
 
@@ -279,7 +285,8 @@ class BatchMetrics:
         return {name: getattr(self, name) for name in METRIC_NAMES}
 
     def step_metrics(self, index: int) -> StepMetrics:
-        """Variant ``index`` as a :class:`~auvdepth.metrics.StepMetrics` (NaN -> None)."""
+        """Variant ``index`` as a :class:`~auvdepth.simulation.metrics.StepMetrics` (NaN:
+        None)."""
 
         def opt(name: str) -> float | None:
             v = float(getattr(self, name)[index])
@@ -492,7 +499,7 @@ def simulate_batch(
     t_end, dt, reference, saturation, rate_limit, actuator_time_constant, limit_on, \
 derivative_on, extra_delay, prefilter_time, prefilter_order, anti_windup, tracking_time, \
 divergence_bound, observer
-        As for :func:`auvdepth.simulate.simulate` (the same validation and defaults;
+        As for :func:`auvdepth.simulation.linear.simulate` (the same validation and defaults;
         ``extra_delay`` [s] is added to every plant's delay).
     keep : sequence of int
         Variants whose depth and stern-plane series are kept (at most 10 000).
@@ -511,19 +518,19 @@ divergence_bound, observer
     Raises
     ------
     InputError
-        As :func:`auvdepth.simulate.simulate`, and for bad ``keep``, ``backend`` or
+        As :func:`auvdepth.simulation.linear.simulate`, and for bad ``keep``, ``backend`` or
         ``threads``.
 
     Notes
     -----
-    A variant is the loop of :func:`auvdepth.simulate.simulate` with the same settings (the
-    numba kernel runs the same compiled function: the same numbers; the numpy kernel
-    agrees to rounding, the tests require 1e-12), except that a diverged variant's metrics
-    are NaN. Load disturbances are not supported here.
+    A variant is the loop of :func:`auvdepth.simulation.linear.simulate` with the same
+    settings (the numba kernel runs the same compiled function: the same numbers; the numpy
+    kernel agrees to rounding, the tests require 1e-12), except that a diverged variant's
+    metrics are NaN. Load disturbances are not supported here.
 
     Examples
     --------
-    >>> from auvdepth.ipdt import PAPER_IPDT
+    >>> from auvdepth.models.ipdt import PAPER_IPDT
     >>> res = simulate_batch([PAPER_IPDT] * 3, ControllerGains(kp=0.2236, kd=0.3401),
     ...                      t_end=60.0, dt=0.01, backend="numpy")
     >>> res.size, [round(float(t), 2) for t in res.metrics.rise_time]

@@ -12,7 +12,7 @@ output is held over [t_k, t_{k+1})):
 4. :func:`advance`: the plant from t_k to t_{k+1} driven by the delayed, held angle
    a_{k-n} (and a_{k-n-1} for a delay of n + f samples, 0 < f < 1): the exact ZOH step of
    a linear plant, or classical fourth-order Runge-Kutta of the nonlinear depth-plane
-   equations (:func:`auvdepth.nonlinear.depth_plane_rhs`), split at the switching instant
+   equations (:func:`auvdepth.models.nonlinear.depth_plane_rhs`), split at the switching instant
    for a fractional delay;
 5. stop when the state leaves the divergence bound.
 
@@ -30,8 +30,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ..jit import any_nan, compiled, jitable, prange, python_only, select
-from ..nonlinear import depth_plane_rhs
+from auvdepth.jit import any_nan, compiled, jitable, prange, python_only, select
+from auvdepth.models.nonlinear import depth_plane_rhs
 
 __all__ = [
     "ANTI_WINDUP_CODES",
@@ -86,8 +86,8 @@ N_ACCUMULATORS = 22
 class LoopCoefficients(NamedTuple):
     """Per-sample coefficients of the discrete controller, actuator and observer.
 
-    Built by :func:`auvdepth.inputs.loop_coefficients`; the equations are in
-    the Notes of :func:`auvdepth.simulate.simulate`.
+    Built by :func:`auvdepth.simulation.inputs.loop_coefficients`; the equations are in
+    the Notes of :func:`auvdepth.simulation.linear.simulate`.
     """
 
     kp: float  # [rad/m]

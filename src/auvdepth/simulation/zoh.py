@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import non_negative, positive
-from ..errors import InputError, ModelError
+from auvdepth.errors import InputError, ModelError
+from auvdepth.validation import non_negative, positive
 
 __all__ = [
     "GRID_TOLERANCE",

@@ -1,0 +1,2 @@
+"""Analysis: loop frequency responses and stability margins with the exact time delay, and
+the analysis of a vehicle's depth model."""

@@ -1,0 +1,175 @@
+"""The exact gain-margin PD family on integrating-plus-dead-time processes K e^{-d s}/s.
+
+Every PD controller Kp + Kd s (Kp > 0, Kd >= 0) whose loop with K e^{-d s}/s has gain
+margin exactly Am is one member theta in [0, pi/2) of :func:`gain_margin_family`; its
+phase margin :func:`gain_margin_family_phase_margin` does not depend on K or d and
+increases with theta over :func:`feasible_phase_margin_range`. The ``gain-margin`` rule of
+:mod:`auvdepth.design.tuning` (registry in :mod:`auvdepth.design.rules`) picks a member from this
+family.
+"""
+
+from __future__ import annotations
+
+import math
+
+from scipy.optimize import brentq
+
+from auvdepth.errors import InfeasibleSpecificationError, InputError
+from auvdepth.models.controller import ControllerGains
+from auvdepth.models.ipdt import IPDTModel
+from auvdepth.validation import finite
+
+__all__ = [
+    "feasible_phase_margin_range",
+    "gain_margin_family",
+    "gain_margin_family_phase_margin",
+]
+
+#: theta maximising Kp on the gain-margin family: tan(theta) = 1/(pi/2 + theta) [rad]
+_THETA_MAX_KP: float = brentq(
+    lambda t: math.cos(t) - (math.pi / 2 + t) * math.sin(t), 0.0, math.pi / 2, xtol=1e-15
+)
+
+
+def _check_am(gain_margin: float) -> float:
+    am = finite("gain_margin", gain_margin)
+    if am <= 1.0:
+        raise InputError(
+            f"gain margin Am must be > 1 for a stable design (Am = 1 is marginal), got {am:g}"
+        )
+    return am
+
+
+def gain_margin_family(plant: IPDTModel, gain_margin: float, theta: float) -> ControllerGains:
+    """PD gains with gain margin exactly ``gain_margin`` on K e^{-ds}/s.
+
+    Parameters
+    ----------
+    plant : IPDTModel
+        Process with K > 0 and d > 0 [s].
+    gain_margin : float
+        Am > 1 [-].
+    theta : float
+        Family parameter theta = w_pc d - pi/2 in [0, pi/2) [rad]; theta = 0 is P control.
+
+    Returns
+    -------
+    ControllerGains
+        K*Kd = sin(theta)/Am, K*Kp*d = (pi/2 + theta) cos(theta)/Am.
+
+    Notes
+    -----
+    At the phase crossover w_pc = (pi/2 + theta)/d the phase condition of Kadam & Tiwari's
+    loop, atan(Kd w/Kp) - w d - pi/2 = -pi, gives tan(theta) = Kd w_pc/Kp, and
+    |L(j w_pc)| = K sqrt(Kp^2 + Kd^2 w_pc^2)/w_pc = 1/Am. This is every PD with Kp > 0,
+    Kd >= 0 and GM = Am (the first phase crossover always lies in (pi/(2d), pi/d)).
+
+    Examples
+    --------
+    >>> g = gain_margin_family(IPDTModel(1.0, 1.0), 2.0, 0.0)
+    >>> round(g.kp, 12), g.kd
+    (0.785398163397, 0.0)
+    """
+    am = _check_am(gain_margin)
+    th = finite("theta", theta)
+    if not 0.0 <= th < math.pi / 2:
+        raise InputError(f"theta must be in [0, pi/2) rad, got {th!r}")
+    if plant.dead_time <= 0.0:
+        raise InfeasibleSpecificationError(
+            "with d = 0 a PD loop on K/s has no phase crossover (GM = inf): "
+            "a finite gain margin cannot be specified"
+        )
+    k, d = plant.gain, plant.dead_time
+    return ControllerGains(
+        kp=(math.pi / 2 + th) * math.cos(th) / (am * k * d), kd=math.sin(th) / (am * k)
+    )
+
+
+def gain_margin_family_phase_margin(gain_margin: float, theta: float) -> float:
+    """Phase margin [rad] of the gain-margin family member ``theta`` (independent of K, d).
+
+    PM = pi/2 + asin(sin(theta)/Am) - (pi/2 + theta) cos(theta)/sqrt(Am^2 - sin(theta)^2),
+    from w_gc = K Kp / sqrt(1 - (K Kd)^2). It increases with theta.
+    """
+    am = _check_am(gain_margin)
+    s = math.sin(theta)
+    return (
+        math.pi / 2
+        + math.asin(s / am)
+        - (math.pi / 2 + theta) * math.cos(theta) / math.sqrt(am * am - s * s)
+    )
+
+
+def feasible_phase_margin_range(gain_margin: float) -> tuple[float, float]:
+    """Phase margins [rad] reachable by a PD with gain margin Am on an IPDT process.
+
+    Parameters
+    ----------
+    gain_margin : float
+        Am > 1 [-].
+
+    Returns
+    -------
+    (low, high) : tuple of float
+        ``low`` = (pi/2)(1 - 1/Am) (P control, theta = 0, attained) and ``high`` =
+        pi/2 + asin(1/Am) (approached as Kp -> 0, not attained) [rad].
+
+    Examples
+    --------
+    >>> [round(math.degrees(x), 9) for x in feasible_phase_margin_range(2.0)]
+    [45.0, 120.0]
+    """
+    am = _check_am(gain_margin)
+    return math.pi / 2 * (1.0 - 1.0 / am), math.pi / 2 + math.asin(1.0 / am)
+
+
+def _gain_margin_design(
+    plant: IPDTModel, gain_margin: float, phase_margin: float | None
+) -> tuple[ControllerGains, tuple[str, ...]]:
+    """The ``gain-margin`` rule: GM = Am exactly, and the phase margin if one is given.
+
+    Without a phase margin the member with the largest Kp (theta = ``_THETA_MAX_KP``);
+    with one, the theta that meets it, or :class:`InfeasibleSpecificationError` with the
+    feasible range. Returns the gains and the notes :func:`auvdepth.design.tuning.tune` reports.
+    """
+    am = gain_margin
+    if phase_margin is None:
+        th = _THETA_MAX_KP
+        g = gain_margin_family(plant, am, th)
+        pm = gain_margin_family_phase_margin(am, th)
+        return g, (
+            f"no phase-margin specification: chose the design with the largest Kp on the "
+            f"GM = {am:g} family (smallest steady-state offset under a constant input "
+            f"disturbance), theta = {th:.6f} rad where tan(theta) = 1/(pi/2 + theta); "
+            f"its phase margin is {math.degrees(pm):.4g} deg",
+        )
+    lo, hi = feasible_phase_margin_range(am)
+    pm = phase_margin
+    if not lo <= pm < hi:
+        raise InfeasibleSpecificationError(
+            f"phase margin {math.degrees(pm):.6g} deg is not achievable with GM = {am:g} by a "
+            f"PD on an IPDT process; feasible range is {math.degrees(lo):.6g} <= PM < "
+            f"{math.degrees(hi):.6g} deg"
+        )
+    th_top = math.pi / 2 * (1.0 - 1e-12)
+    if gain_margin_family_phase_margin(am, 0.0) >= pm:
+        # at the lower end (within rounding of the closed form lo): the P controller
+        th = 0.0
+    elif gain_margin_family_phase_margin(am, th_top) < pm:
+        raise InfeasibleSpecificationError(
+            f"phase margin {math.degrees(pm):.6g} deg is at the supremum of what GM = {am:g} "
+            f"allows (Kp -> 0); feasible range is {math.degrees(lo):.6g} <= PM < "
+            f"{math.degrees(hi):.6g} deg"
+        )
+    else:
+        th = brentq(
+            lambda t: gain_margin_family_phase_margin(am, t) - pm,
+            0.0,
+            th_top,
+            xtol=1e-15,
+            rtol=8.9e-16,
+        )
+    return gain_margin_family(plant, am, th), (
+        f"GM = {am:g} and PM = {math.degrees(pm):.6g} deg met exactly: theta = {th:.9f} rad, "
+        f"phase crossover at (pi/2 + theta)/d",
+    )

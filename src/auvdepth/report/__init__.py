@@ -1,0 +1,1 @@
+"""Report: figures (matplotlib imported lazily), HTML pages and output folders."""

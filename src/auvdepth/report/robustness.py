@@ -1,0 +1,393 @@
+"""The result of a robustness study, its summary, text report, figures and output folder.
+
+:class:`RobustnessResult` holds the per-variant arrays; :meth:`RobustnessResult.summary`
+reduces them to percentiles, :func:`format_robustness` to a text table. The output folder
+of :func:`auvdepth.studies.robustness.run_robustness` (:func:`write_output`): ``summary.json``
+(settings, design, nominal metrics, fractions, percentiles, histograms, file list),
+``variants.npz`` (per-variant perturbation factors, metrics, margins), ``variants.csv``
+(the same for up to :data:`CSV_LIMIT` variants), ``trajectories.npz`` (time, the kept
+depth and stern-plane series, the envelope, the nominal response), ``histograms.png`` and
+``envelope.png``. Everything is written into a temporary folder beside the target and
+renamed at the end (:func:`auvdepth.report.html.atomic_output_dir`), so an interrupted run
+leaves no folder.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from auvdepth.report.html import atomic_output_dir, write_json
+from auvdepth.simulation.batch import METRIC_NAMES, BatchMetrics
+from auvdepth.simulation.linear import SimulationResult
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from auvdepth.studies.robustness_chunk import RobustnessSettings
+
+__all__ = [
+    "CSV_LIMIT",
+    "PERCENTILES",
+    "RobustnessResult",
+    "figure_envelope",
+    "figure_histograms",
+    "format_robustness",
+    "write_output",
+]
+
+#: Largest study written as CSV as well as .npz [-].
+CSV_LIMIT = 100_000
+#: Percentiles of the summary [%].
+PERCENTILES: tuple[float, ...] = (1.0, 5.0, 25.0, 50.0, 75.0, 95.0, 99.0)
+
+FloatArray = NDArray[np.float64]
+
+
+def _stats(x: FloatArray) -> dict[str, Any]:
+    """Count, mean, std, min, percentiles, max of the finite values; infinite and
+    undefined (NaN) values are counted apart (an infinite gain margin is common)."""
+    finite = np.isfinite(x)
+    v = x[finite]
+    out: dict[str, Any] = {
+        "count": int(v.size),
+        "infinite": int(np.sum(np.isinf(x))),
+        "undefined": int(np.sum(np.isnan(x))),
+    }
+    if v.size == 0:
+        return out
+    out |= {"mean": float(np.mean(v)), "std": float(np.std(v)), "min": float(v.min())}
+    q = np.percentile(v, PERCENTILES)
+    out |= {f"p{p:g}": float(val) for p, val in zip(PERCENTILES, q, strict=True)}
+    out["max"] = float(v.max())
+    return out
+
+
+def _histogram(x: FloatArray, bins: int = 40) -> dict[str, Any]:
+    v = x[np.isfinite(x)]
+    if v.size == 0:
+        return {"counts": [], "edges": []}
+    lo, hi = np.percentile(v, [0.5, 99.5])
+    if hi <= lo:
+        lo, hi = lo - 0.5, hi + 0.5
+    counts, edges = np.histogram(np.clip(v, lo, hi), bins=bins, range=(lo, hi))
+    return {
+        "counts": counts.tolist(),
+        "edges": edges.tolist(),
+        "below": int(np.sum(v < lo)),
+        "above": int(np.sum(v > hi)),
+        "note": "values outside [edges[0], edges[-1]] are counted in the first or last bin",
+    }
+
+
+@dataclass(frozen=True)
+class RobustnessResult:
+    """Outcome of a robustness study.
+
+    Attributes
+    ----------
+    settings : RobustnessSettings
+    samples : int
+        Number of variants N.
+    parameters : ndarray, shape (N, P)
+        Perturbation factors of each variant [-] (columns: ``settings.uncertainty.
+        parameter_names``).
+    metrics : BatchMetrics
+        Per-variant step metrics (NaN where undefined; diverged variants NaN).
+    margins : dict of ndarray
+        ``gain_margin`` [-], ``phase_margin`` [rad], ``delay_margin`` [s], ``stable``
+        (1/0) of variants 0 .. len - 1 (continuous-time loop, exact delay).
+    time : ndarray
+        Sample times [s].
+    kept_depth, kept_stern_plane : ndarray, shape (keep, K)
+        Depth [m] and stern-plane angle [rad] of variants 0 .. keep - 1.
+    envelope_min, envelope_max : ndarray
+        Pointwise depth range over all (not diverged) variants [m].
+    nominal : SimulationResult
+        The nominal plant with the same design and settings.
+    executor : str
+        Where the chunks ran.
+    elapsed : float
+        Wall time of the study [s].
+    messages : tuple of str
+    """
+
+    settings: RobustnessSettings
+    samples: int
+    parameters: FloatArray
+    metrics: BatchMetrics
+    margins: dict[str, FloatArray]
+    time: FloatArray
+    kept_depth: FloatArray
+    kept_stern_plane: FloatArray
+    envelope_min: FloatArray
+    envelope_max: FloatArray
+    nominal: SimulationResult
+    executor: str
+    elapsed: float
+    messages: tuple[str, ...] = field(default=())
+
+    def fractions(self) -> dict[str, Any]:
+        """Fractions of the variants that diverged, did not settle, saturated, or are
+        unstable by their margins (on the margin subsample) [-]."""
+        m = self.metrics
+        out: dict[str, Any] = {
+            "diverged": float(np.mean(m.diverged)),
+            "not_settled": float(np.mean(~np.isfinite(m.settling_time))),
+            "saturated": float(np.mean(np.nan_to_num(m.time_in_saturation) > 0.0)),
+        }
+        stable = self.margins["stable"]
+        known = stable[np.isfinite(stable)]
+        out["unstable_by_margins"] = float(np.mean(known == 0.0)) if known.size else None
+        out["margin_sample_size"] = int(known.size)
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        """Percentiles of each metric over the variants where it is defined."""
+        m = self.metrics
+        return {
+            "rise_time": _stats(m.rise_time),
+            "settling_time": _stats(m.settling_time),
+            "overshoot_percent": _stats(m.overshoot_percent),
+            "peak_stern_plane_deg": _stats(np.degrees(m.peak_stern_plane)),
+            "iae": _stats(m.iae),
+            "ise": _stats(m.ise),
+            "steady_state_error": _stats(m.steady_state_error),
+            "time_in_saturation": _stats(m.time_in_saturation),
+            "gain_margin": _stats(self.margins["gain_margin"]),
+            "phase_margin_deg": _stats(np.degrees(self.margins["phase_margin"])),
+            "delay_margin": _stats(self.margins["delay_margin"]),
+        }
+
+    def histograms(self) -> dict[str, Any]:
+        """Histograms (counts, edges) of the main distributions."""
+        m = self.metrics
+        data = {
+            "overshoot_percent": m.overshoot_percent,
+            "settling_time": m.settling_time,
+            "rise_time": m.rise_time,
+            "peak_stern_plane_deg": np.degrees(m.peak_stern_plane),
+            "iae": m.iae,
+            "time_in_saturation": m.time_in_saturation,
+            "gain_margin": self.margins["gain_margin"],
+            "phase_margin_deg": np.degrees(self.margins["phase_margin"]),
+        }
+        return {k: _histogram(v) for k, v in data.items()}
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (no per-variant arrays)."""
+        return {
+            "samples": self.samples,
+            "settings": self.settings.to_dict(),
+            "nominal": self.nominal.metrics.to_dict(),
+            "fractions": self.fractions(),
+            "summary": self.summary(),
+            "executor": self.executor,
+            "elapsed_s": self.elapsed,
+            "messages": list(self.messages),
+        }
+
+
+_TABLE_ROWS = (
+    ("rise_time", "rise time 10-90 % [s]"),
+    ("settling_time", "settling time 2 % [s]"),
+    ("overshoot_percent", "overshoot [%]"),
+    ("peak_stern_plane_deg", "peak stern plane [deg]"),
+    ("iae", "IAE [m s]"),
+    ("time_in_saturation", "time in saturation [s]"),
+    ("gain_margin", "gain margin [-]"),
+    ("phase_margin_deg", "phase margin [deg]"),
+    ("delay_margin", "delay margin [s]"),
+)
+
+
+def format_robustness(result: RobustnessResult) -> str:
+    """The readable report of a study: design, fractions and a percentile table."""
+    from auvdepth.textformat import fmt, table
+
+    s = result.settings
+    f = result.fractions()
+    g = s.gains
+    lines = [
+        f"robustness of {s.vehicle.name} ({s.convention}), {result.samples} variants, "
+        f"{s.uncertainty.model} model, spread +-{100 * s.uncertainty.spread:g} %"
+        + (
+            f", speed +-{100 * s.uncertainty.speed_spread:g} %"
+            if s.uncertainty.speed_spread
+            else ""
+        )
+        + f", seed {s.seed}",
+        f"design: kp = {fmt(g.kp)} rad/m, ki = {fmt(g.ki)} rad/(m s), kd = {fmt(g.kd)} rad s/m; "
+        f"{fmt(s.t_end)} s at dt = {fmt(s.dt)} s, step {fmt(s.step)} m",
+        f"diverged {100 * f['diverged']:.3g} %, not settled (2 %) {100 * f['not_settled']:.3g} %, "
+        f"saturated {100 * f['saturated']:.3g} %"
+        + (
+            f", unstable by margins {100 * f['unstable_by_margins']:.3g} % "
+            f"(of {f['margin_sample_size']})"
+            if f["unstable_by_margins"] is not None
+            else ""
+        ),
+        "",
+    ]
+    summary = result.summary()
+    rows = []
+    for key, label in _TABLE_ROWS:
+        st = summary[key]
+        quantiles = [st.get("p5"), st.get("p50"), st.get("p95"), st.get("max")]
+        rows.append([label, st["count"], *quantiles, st["infinite"]])
+    lines.append(table(["metric", "n", "p5", "median", "p95", "max", "inf"], rows, digits=4))
+    nm = result.nominal.metrics
+    lines += [
+        "",
+        f"nominal: rise {fmt(nm.rise_time, 4)} s, settling {fmt(nm.settling_time, 4)} s, "
+        f"overshoot {fmt(nm.overshoot_percent, 4)} %, peak stern plane "
+        f"{fmt(nm.peak_stern_plane_deg, 4)} deg",
+        f"ran on {result.executor} in {result.elapsed:.1f} s",
+    ]
+    lines += [f"note: {m}" for m in result.messages]
+    return "\n".join(lines)
+
+
+_HISTOGRAMS = (
+    ("overshoot_percent", "overshoot [%]"),
+    ("settling_time", "2 % settling time [s]"),
+    ("rise_time", "10-90 % rise time [s]"),
+    ("peak_stern_plane_deg", "peak stern plane [deg]"),
+    ("iae", "IAE [m s]"),
+    ("time_in_saturation", "time in saturation [s]"),
+    ("gain_margin", "gain margin [-]"),
+    ("phase_margin_deg", "phase margin [deg]"),
+)
+
+
+def _values(result: RobustnessResult, name: str) -> np.ndarray:
+    m = result.metrics
+    if name == "peak_stern_plane_deg":
+        return np.degrees(m.peak_stern_plane)
+    if name == "gain_margin":
+        return result.margins["gain_margin"]
+    if name == "phase_margin_deg":
+        return np.degrees(result.margins["phase_margin"])
+    return np.asarray(getattr(m, name))
+
+
+def figure_histograms(result: RobustnessResult) -> Figure:
+    """Histograms of the metric and margin distributions (finite values only)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11.0, 5.6))
+    fig.subplots_adjust(left=0.06, right=0.99, top=0.85, bottom=0.08, hspace=0.6, wspace=0.3)
+    axes = fig.subplots(2, 4)
+    hist = result.histograms()
+    for ax, (name, label) in zip(axes.ravel(), _HISTOGRAMS, strict=True):
+        h = hist[name]
+        if h["counts"]:
+            edges = np.asarray(h["edges"])
+            ax.stairs(h["counts"], edges, fill=True, alpha=0.7)
+            n = int(np.sum(h["counts"]))
+            ax.set_title(f"{label}\n(n = {n})", fontsize=9)
+        else:
+            n_inf = int(np.sum(np.isinf(_values(result, name))))
+            what = f"all {n_inf} infinite" if n_inf else "none defined"
+            ax.set_title(f"{label}\n({what})", fontsize=9)
+        ax.grid(True, alpha=0.3)
+    f = result.fractions()
+    fig.suptitle(
+        f"{result.samples} variants, spread +-{100 * result.settings.uncertainty.spread:g} %: "
+        f"diverged {100 * f['diverged']:.2f} %, not settled {100 * f['not_settled']:.2f} %",
+        fontsize=11,
+    )
+    return fig
+
+
+def figure_envelope(result: RobustnessResult) -> Figure:
+    """Depth responses: pointwise range over all variants, 5-95 % of the kept ones,
+    and the nominal plant."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.0, 4.5))
+    fig.subplots_adjust(left=0.1, right=0.98, top=0.9, bottom=0.12)
+    ax = fig.subplots()
+    t = result.time
+    ax.fill_between(
+        t, result.envelope_min, result.envelope_max, color="0.85", label="range of all variants"
+    )
+    kept = result.kept_depth
+    if kept.shape[0] >= 2:
+        lo, hi = np.nanpercentile(kept, [5.0, 95.0], axis=0)
+        ax.fill_between(t, lo, hi, color="tab:blue", alpha=0.35, label="5-95 % of kept variants")
+    ax.plot(result.nominal.time, result.nominal.depth, color="k", lw=1.6, label="nominal")
+    ax.plot(t, result.nominal.reference, color="tab:red", lw=1.0, ls="--", label="command")
+    ax.invert_yaxis()  # depth positive down
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("depth [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"Depth responses of {result.samples} variants", fontsize=11)
+    return fig
+
+
+def _write_csv(path: Path, result: RobustnessResult) -> None:
+    names = result.settings.uncertainty.parameter_names
+    m = result.metrics
+    cols: dict[str, np.ndarray] = {"variant": np.arange(result.samples)}
+    cols |= {f"factor_{n}": result.parameters[:, i] for i, n in enumerate(names)}
+    for name in METRIC_NAMES:
+        v = np.asarray(getattr(m, name), dtype=float)
+        if name == "peak_stern_plane":
+            cols["peak_stern_plane_deg"] = np.degrees(v)
+        else:
+            cols[name] = v
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(list(cols))
+        rows = np.column_stack([np.asarray(c, dtype=float) for c in cols.values()])
+        for row in rows.tolist():
+            w.writerow(["" if math.isnan(x) else f"{x:.10g}" for x in row])
+
+
+def write_output(result: RobustnessResult, target: Path, force: bool = False) -> list[str]:
+    """Write the study's output folder atomically; return the file names."""
+    with atomic_output_dir(target, force) as tmp:
+        files = ["summary.json", "variants.npz", "trajectories.npz"]
+        m = result.metrics
+        arrays: dict[str, Any] = {
+            "parameter_names": np.array(result.settings.uncertainty.parameter_names),
+            "factors": result.parameters,
+        }
+        arrays |= {name: getattr(m, name) for name in METRIC_NAMES}
+        arrays |= {f"margin_{k}": v for k, v in result.margins.items()}
+        np.savez_compressed(tmp / "variants.npz", **arrays)
+        np.savez_compressed(
+            tmp / "trajectories.npz",
+            time=result.time,
+            reference=result.nominal.reference,
+            kept_variants=np.arange(result.kept_depth.shape[0]),
+            depth=result.kept_depth,
+            stern_plane=result.kept_stern_plane,
+            envelope_min=result.envelope_min,
+            envelope_max=result.envelope_max,
+            nominal_depth=result.nominal.depth,
+            nominal_stern_plane=result.nominal.stern_plane,
+        )
+        if result.samples <= CSV_LIMIT:
+            _write_csv(tmp / "variants.csv", result)
+            files.append("variants.csv")
+        for name, fig in (
+            ("histograms.png", figure_histograms(result)),
+            ("envelope.png", figure_envelope(result)),
+        ):
+            fig.savefig(tmp / name, dpi=110)
+            files.append(name)
+        summary: dict[str, Any] = result.to_dict()
+        summary["histograms"] = result.histograms()
+        summary["files"] = sorted(files)
+        summary["complete"] = True
+        write_json(tmp / "summary.json", summary)
+    return sorted(files)

@@ -1,0 +1,673 @@
+"""Closed-loop, sampled-data time simulation of the depth loop.
+
+The loop is the one Kadam & Tiwari simulate (Figs. 3, 4, 6, 7): a parallel P/PI/PD/PID
+controller acting on the depth error, a stern-plane actuator, and either the IPDT
+approximation K e^{-d s}/s (eq. (18)) or the full linear depth-plane model (eq. (14)),
+optionally with an extra input delay.
+
+Sampled-data model
+------------------
+The controller is evaluated at the samples t_k = k dt, and its output is held (zero-order
+hold, ZOH) over [t_k, t_k + dt). The actuator is modelled at the same rate, so the applied
+stern-plane angle is piecewise constant too. The rational part of the plant is discretised
+exactly (the matrix exponential of the augmented matrix), and the input delay is a buffer of
+past applied angles: a delay d = (n + f) dt with 0 < f < 1 is also exact (see
+:func:`discretize_delayed_zoh`). Between samples nothing is approximated: at t_k the
+simulated states equal the continuous-time states of the plant driven by the held input.
+
+A load disturbance is added to the plant input after the actuator (input-referred, in
+equivalent stern-plane angle [rad]); its response is precomputed exactly, also for ramps and
+for steps between samples (superposition; the plant is linear).
+
+All quantities are SI and radians; degrees appear only in CSV columns and ``*_deg`` names.
+
+The per-sample law and the time loop are :mod:`auvdepth.simulation.loop` (shared with the
+observer, nonlinear and batched simulators), the exact discretisation
+:mod:`auvdepth.simulation.zoh`, the step metrics :mod:`auvdepth.simulation.metrics`, the commands,
+load
+disturbances and the validation of the settings :mod:`auvdepth.simulation.inputs`. The batched
+version (many loops at once) is :func:`auvdepth.simulation.batch.simulate_batch`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from auvdepth.design.observer import DisturbanceObserver
+from auvdepth.errors import InputError, ModelError, OutputError
+from auvdepth.jit import numba_available
+from auvdepth.models.controller import ControllerGains
+from auvdepth.models.ipdt import IPDTModel
+from auvdepth.models.linear import LinearModel
+from auvdepth.models.transfer import TransferFunctionModel
+from auvdepth.simulation.inputs import LoadDisturbance, Reference, load_increments, setup_run
+from auvdepth.simulation.loop import (
+    LINEAR,
+    DiscretePlant,
+    LoopCoefficients,
+    MetricSettings,
+    run_loop,
+    run_loop_compiled,
+)
+from auvdepth.simulation.metrics import StepMetrics, flag_saturation, json_number, step_metrics
+from auvdepth.simulation.zoh import GRID_TOLERANCE, DelayedZOH, discretize_delayed_zoh
+
+__all__ = [
+    "BACKENDS",
+    "DEFAULT_SATURATION",
+    "GRID_TOLERANCE",
+    "DelayedZOH",
+    "DiscreteObserver",
+    "LoadDisturbance",
+    "Reference",
+    "SimulationResult",
+    "StepMetrics",
+    "discretize_delayed_zoh",
+    "discretize_observer",
+    "loop_spectral_radius",
+    "run_record",
+    "simulate",
+    "step_metrics",
+]
+
+#: Default stern-plane travel limit, +-30 deg (the DSRV's) [rad].
+DEFAULT_SATURATION: float = math.radians(30.0)
+
+#: Implementations of the loop (``'auto'`` takes numba when it is installed).
+BACKENDS: dict[str, str] = {
+    "numba": "the loop compiled by numba (optional extra auvdepth[fast]); equal results",
+    "python": "the same functions interpreted",
+}
+
+Plant = IPDTModel | LinearModel | TransferFunctionModel
+FloatArray = NDArray[np.float64]
+_EMPTY = np.zeros(0)
+_MAX_STABILITY_STATES = 300
+
+
+# --------------------------------------------------------------------------- plants
+
+
+@dataclass(frozen=True)
+class StateSpacePlant:
+    """A plant as x' = A x + B u(t - delay) with the depth at ``output_index`` (internal form
+    of the simulators; ``vehicle_indices`` are the (w, q, theta) states of a vehicle)."""
+
+    A: FloatArray
+    B: FloatArray
+    output_index: int
+    delay: float
+    kind: str
+    vehicle_indices: tuple[int, int, int] | None  # (w, q, theta) for a vehicle model
+
+
+def as_state_space(plant: Plant, extra_delay: float = 0.0) -> StateSpacePlant:
+    """:class:`StateSpacePlant` of an IPDT, linear or transfer-function model."""
+    if isinstance(plant, IPDTModel):
+        return StateSpacePlant(
+            np.zeros((1, 1)),
+            np.array([plant.gain]),
+            0,
+            plant.dead_time + extra_delay,
+            "ipdt",
+            None,
+        )
+    if isinstance(plant, LinearModel):
+        names = plant.state_names
+        try:
+            idx = (names.index("w"), names.index("q"), names.index("theta"))
+        except ValueError:
+            idx = None
+        return StateSpacePlant(
+            np.array(plant.A), np.array(plant.B), plant.depth_index, extra_delay, "linear", idx
+        )
+    if isinstance(plant, TransferFunctionModel):
+        num, den = plant.num / plant.den[0], plant.den / plant.den[0]
+        order = den.size - 1
+        if order < 1 or num.size > order:
+            raise ModelError(
+                "the simulator needs a strictly proper transfer function (no direct feedthrough)"
+            )
+        # observable canonical form, so that the output is the first state
+        A = np.zeros((order, order))
+        A[:, 0] = -den[1:]
+        A[:-1, 1:] = np.eye(order - 1)
+        B = np.zeros(order)
+        B[order - num.size :] = num
+        return StateSpacePlant(A, B, 0, plant.input_delay + extra_delay, "transfer_function", None)
+    raise InputError(
+        "plant must be an IPDTModel, a LinearModel or a TransferFunctionModel, "
+        f"got {type(plant).__name__}"
+    )
+
+
+# --------------------------------------------------------------------------- results
+
+
+def readonly(a: FloatArray) -> FloatArray:
+    """``a``, made read-only (the series of frozen results)."""
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time series and metrics of one closed-loop simulation.
+
+    All series are sampled at ``time`` (t_k = k dt); inputs are held over [t_k, t_{k+1}).
+
+    Attributes
+    ----------
+    time : ndarray
+        Sample times [s].
+    reference : ndarray
+        Depth command r(t_k) [m] (positive down).
+    filtered_reference : ndarray
+        The reference the controller tracks, after the optional pre-filter [m].
+    depth : ndarray
+        Depth z [m], positive down.
+    stern_plane : ndarray
+        Applied stern-plane angle delta_s (after saturation, rate limit and lag) [rad].
+    stern_plane_command : ndarray
+        Controller output, the commanded angle [rad].
+    disturbance : ndarray
+        Input-referred load at the samples [rad] (zeros without one).
+    heave_velocity, pitch, pitch_rate : ndarray or None
+        w [m/s], theta [rad], q [rad/s] of a vehicle model; None for an IPDT or a
+        transfer-function plant, which have no such states.
+    metrics : StepMetrics
+    diverged : bool
+        True if a state left the divergence bound; the series then end at the last sample
+        inside the bound (they are truncated, not padded).
+    loop_stable : bool or None
+        Whether the linear sampled-data loop (limits inactive) is asymptotically stable;
+        None if not checked (very long delay buffers).
+    spectral_radius : float or None
+        Largest closed-loop eigenvalue magnitude of that linear loop [-].
+    messages : tuple of str
+        Notes and warnings about the run.
+    plant_kind : str
+        ``'ipdt'``, ``'linear'`` or ``'transfer_function'``.
+    dt : float
+        Sample time [s].
+    input_delay : float
+        Total input delay simulated [s].
+    """
+
+    time: FloatArray
+    reference: FloatArray
+    filtered_reference: FloatArray
+    depth: FloatArray
+    stern_plane: FloatArray
+    stern_plane_command: FloatArray
+    disturbance: FloatArray
+    heave_velocity: FloatArray | None
+    pitch: FloatArray | None
+    pitch_rate: FloatArray | None
+    metrics: StepMetrics
+    diverged: bool
+    loop_stable: bool | None
+    spectral_radius: float | None
+    messages: tuple[str, ...]
+    plant_kind: str
+    dt: float
+    input_delay: float
+    gains: ControllerGains
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (no time series): metrics, flags, messages, settings."""
+        return {
+            "plant_kind": self.plant_kind,
+            "dt": self.dt,
+            "t_end": float(self.time[-1]),
+            "input_delay": self.input_delay,
+            "gains": self.gains.to_dict(),
+            "diverged": self.diverged,
+            "loop_stable": self.loop_stable,
+            "spectral_radius": json_number(self.spectral_radius),
+            "messages": list(self.messages),
+            "metrics": self.metrics.to_dict(),
+        }
+
+    def csv_columns(self) -> dict[str, FloatArray]:
+        """The CSV columns: time, reference, depth, stern_plane_deg, and for a vehicle
+        heave_velocity, pitch_deg, pitch_rate_deg_s (SI units otherwise)."""
+        cols = {
+            "time": self.time,
+            "reference": self.reference,
+            "depth": self.depth,
+            "stern_plane_deg": np.degrees(self.stern_plane),
+        }
+        w, theta, q = self.heave_velocity, self.pitch, self.pitch_rate
+        if w is not None and theta is not None and q is not None:
+            cols["heave_velocity"] = w
+            cols["pitch_deg"] = np.degrees(theta)
+            cols["pitch_rate_deg_s"] = np.degrees(q)
+        return cols
+
+    def write_csv(self, target: str | os.PathLike[str] | IO[str]) -> None:
+        """Write :meth:`csv_columns` to a path or an open text file.
+
+        Raises
+        ------
+        OutputError
+            If the file cannot be written.
+        """
+        cols = self.csv_columns()
+        rows = np.column_stack(list(cols.values()))
+        if isinstance(target, (str, os.PathLike)):
+            try:
+                with Path(target).open("w", newline="", encoding="utf-8") as fh:
+                    write_rows(fh, list(cols), rows)
+            except OSError as exc:
+                raise OutputError(f"cannot write CSV file {os.fspath(target)!r}: {exc}") from None
+        else:
+            write_rows(target, list(cols), rows)
+
+    def to_csv(self) -> str:
+        """The CSV text of :meth:`write_csv`."""
+        buf = io.StringIO()
+        self.write_csv(buf)
+        return buf.getvalue()
+
+
+def write_rows(fh: IO[str], header: list[str], rows: FloatArray) -> None:
+    """CSV rows (10 significant digits) under ``header``."""
+    writer = csv.writer(fh, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows([[f"{v:.10g}" for v in row] for row in rows.tolist()])
+
+
+# --------------------------------------------------------------------------- the loop
+
+
+def loop_function(backend: str, hook: Any = None) -> Any:
+    """:func:`~auvdepth.simulation.loop.run_loop`, compiled or interpreted per ``backend``
+    (``'auto'``, ``'numba'`` or ``'python'``); a Python ``hook`` needs the interpreted one."""
+    if backend not in ("auto", *BACKENDS):
+        raise InputError(f"backend must be 'auto', 'numba' or 'python', got {backend!r}")
+    if backend == "numba" and not numba_available():
+        raise InputError("backend 'numba' needs the numba package; install it or use 'python'")
+    if backend == "numba" and hook is not None:
+        raise InputError("backend 'numba' runs the built-in plants only; use backend='python'")
+    if backend == "python" or hook is not None or not numba_available():
+        return run_loop
+    return run_loop_compiled
+
+
+def run_record(
+    plant: DiscretePlant,
+    c: LoopCoefficients,
+    x0: FloatArray,
+    reference: FloatArray,
+    time: FloatArray,
+    backend: str = "auto",
+    hook: Any = None,
+) -> tuple[FloatArray, FloatArray, FloatArray, bool, str]:
+    """Run the loop of one lane and keep its record: (states, command, applied, diverged,
+    backend used)."""
+    n, nx = reference.size, x0.size
+    states, command, applied = np.zeros((1, n, nx)), np.zeros((1, n)), np.zeros((1, n))
+    samples = np.zeros(1, dtype=np.int64)
+    fn = loop_function(backend, hook)
+    none = MetricSettings(0, math.nan, 0.0, 0.02, math.inf)
+    no_rows = np.zeros((0, n))
+    with np.errstate(over="ignore", invalid="ignore"):
+        fn(
+            plant, c, reference, reference, time, none, hook, x0.reshape(nx, 1),
+            np.zeros(1, dtype=np.int64), states, no_rows, command, applied, no_rows,
+            np.zeros((0, 8)), samples,
+        )  # fmt: skip
+    m = int(samples[0])
+    used = "python" if fn is run_loop else "numba"
+    return states[0, :m], command[0, :m], applied[0, :m], m < n, used
+
+
+def linear_plant(
+    disc: DelayedZOH, output_index: int, load: FloatArray, bound: float
+) -> DiscretePlant:
+    """:class:`~auvdepth.simulation.loop.DiscretePlant` of one discretised linear plant."""
+    return DiscretePlant(
+        LINEAR, output_index, np.array([disc.delay_steps]), np.array([disc.delay_fraction]),
+        disc.dt, disc.phi[:, :, None].copy(), disc.gamma0[:, None].copy(),
+        disc.gamma1[:, None].copy(), load, np.zeros((0, 0)), _EMPTY, bound,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class DiscreteObserver:
+    """The disturbance observer at sample time dt (see :func:`discretize_observer`).
+
+    ``coefficients`` are (e^{-dt/lambda}, weight of y_{k-1}, weight of y_k, 1/(K lambda),
+    and the pole and the two input weights of Q e^{-ds} on the held applied angle);
+    ``delay_steps`` the whole samples of the observer's delay.
+    """
+
+    coefficients: tuple[float, float, float, float, float, float, float]
+    delay_steps: int
+    delay_fraction: float
+
+
+def discretize_observer(observer: DisturbanceObserver, dt: float) -> DiscreteObserver:
+    """Discretise d_hat = Q(s) [(s/K) y - e^{-ds} a] for sample time ``dt`` [s].
+
+    z = Q e^{-ds} a: a is held over each sample, so z is exact at the samples (delayed ZOH
+    of 1/(lambda s + 1), fractional delays included). (s/K) Q y = (y - v)/(K lambda) with
+    v = y/(lambda s + 1): v is updated from y_{k-1}, y_k as if y were linear between them
+    (triangle hold), v_k = p v_{k-1} + (1 - p - b) y_{k-1} + b y_k with p = e^{-dt/lambda},
+    b = 1 - (1 - p) lambda/dt; exact when y is piecewise linear, else second order in dt.
+    """
+    lam = observer.time_constant
+    x = dt / lam
+    one_minus = -math.expm1(-x)  # 1 - e^{-dt/lambda}
+    slope = (x + math.expm1(-x)) / x if x > 1e-4 else x / 2.0 - x * x / 6.0 + x**3 / 24.0
+    u = discretize_delayed_zoh([[-1.0 / lam]], [1.0 / lam], dt, observer.dead_time)
+    coefficients = (
+        1.0 - one_minus,
+        one_minus - slope,
+        slope,
+        1.0 / (observer.gain * lam),
+        float(u.phi[0, 0]),
+        float(u.gamma0[0]),
+        float(u.gamma1[0]),
+    )
+    return DiscreteObserver(coefficients, u.delay_steps, u.delay_fraction)
+
+
+def loop_spectral_radius(disc: DelayedZOH, output_index: int, c: LoopCoefficients) -> float | None:
+    """Spectral radius of the linear sampled-data loop (limits inactive, r = 0, no load).
+
+    State at t_k: x_k, a_{k-1} ... a_{k-M}, I_k (with integral action), D_{k-1}, s_{k-1},
+    and with the observer v_{k-1}, y_{k-1}, z_k. None when the delay buffer makes the
+    matrix larger than 300 (400 with the observer) states.
+    """
+    nx = disc.phi.shape[0]
+    n, nq = disc.delay_steps, (c.ob_delay_steps if c.observer else 0)
+    nb = max(n, nq) + 1
+    ib, ii = nx, nx + nb
+    has_integral = c.ki_dt != 0.0
+    idd = ii + (1 if has_integral else 0)
+    iv = idd + 2
+    dim = iv + (3 if c.observer else 0)
+    if dim > _MAX_STABILITY_STATES + (100 if c.observer else 0):
+        return None
+    unit = np.eye(dim)
+    y_row = unit[output_index]
+    d_row = c.d_alpha * unit[idd] + c.d_gain * (-y_row - unit[idd + 1])
+    u_row = -c.kp * y_row + d_row + (unit[ii] if has_integral else 0.0)
+    if c.observer:
+        v_row = c.ob_y_pole * unit[iv] + c.ob_y_prev * unit[iv + 1] + c.ob_y_now * y_row
+        u_row = u_row - ((y_row - v_row) * c.ob_inv_gain_tc - unit[iv + 2])
+    a_row = (1.0 - c.beta) * unit[ib] + c.beta * u_row
+
+    def past(j: int) -> FloatArray:  # a_{k-j} in terms of the state at t_k
+        return np.asarray(a_row if j == 0 else unit[ib + j - 1])
+
+    m = np.zeros((dim, dim))
+    m[:nx, :nx] = disc.phi
+    m[:nx] += np.outer(disc.gamma0, past(n)) + np.outer(disc.gamma1, past(n + 1))
+    m[ib] = a_row
+    m[ib + 1 : ib + nb] = unit[ib : ib + nb - 1]
+    if has_integral:
+        m[ii] = unit[ii] - c.ki_dt * y_row
+    m[idd] = d_row
+    m[idd + 1] = -y_row
+    if c.observer:
+        m[iv] = v_row
+        m[iv + 1] = y_row
+        m[iv + 2] = c.ob_u_pole * unit[iv + 2] + c.ob_h0 * past(nq) + c.ob_h1 * past(nq + 1)
+    return float(np.max(np.abs(np.linalg.eigvals(m))))
+
+
+# --------------------------------------------------------------------------- public entry
+
+
+def simulate(
+    plant: Plant,
+    gains: ControllerGains,
+    *,
+    t_end: float,
+    dt: float,
+    reference: Reference = 1.0,
+    saturation: float | None = DEFAULT_SATURATION,
+    rate_limit: float | None = None,
+    actuator_time_constant: float = 0.0,
+    limit_on: Literal["command", "state"] = "command",
+    derivative_on: Literal["measurement", "error"] = "measurement",
+    extra_delay: float = 0.0,
+    disturbance: LoadDisturbance | None = None,
+    prefilter_time: float | None = None,
+    prefilter_order: Literal[1, 2] = 1,
+    anti_windup: Literal["back_calculation", "conditional", "none"] = "back_calculation",
+    tracking_time: float | None = None,
+    divergence_bound: float | None = None,
+    observer: DisturbanceObserver | None = None,
+    saturation_window: float = 0.2,
+    backend: Literal["auto", "numba", "python"] = "auto",
+) -> SimulationResult:
+    """Simulate the sampled-data depth loop from rest at z = 0.
+
+    Parameters
+    ----------
+    plant : IPDTModel, LinearModel or TransferFunctionModel
+        The IPDT model z' = K delta_s(t - d) (Kadam & Tiwari eq. (18)), the full linear
+        depth-plane model (eq. (14)), or a strictly proper depth transfer function
+        (eq. (15)) with its input delay.
+    gains : ControllerGains
+        Parallel gains kp [rad/m], ki [rad/(m s)], kd [rad s/m] and the derivative filter
+        time Tf [s] (Kadam & Tiwari eq. (19) is ki = 0, Tf = 0).
+    t_end : float
+        End time [s], > 0. The grid is t = 0, dt, ..., up to the last multiple of dt not
+        past t_end.
+    dt : float
+        Sample time of controller and actuator [s], > 0 and <= t_end.
+    reference : float or sequence of (float, float)
+        A depth step of this size at t = 0 [m], or a sequence of (time [s], depth [m])
+        commands (as in the paper's Fig. 6); the command is 0 before the first one.
+    saturation : float or None
+        Stern-plane travel limit +-saturation [rad], > 0; None for none. Default 30 deg.
+    rate_limit : float or None
+        Stern-plane rate limit [rad/s], > 0; None for none.
+    actuator_time_constant : float
+        Time constant of a first-order actuator lag [s], >= 0 (0: none).
+    limit_on : {'command', 'state'}
+        Where the travel and rate limits act: on the command before the lag (default), or
+        on the lag's state (the servo of MSS DSRV.py and remus100.py).
+    derivative_on : {'measurement', 'error'}
+        Derivative of -depth (default: no derivative kick on a set-point step) or of the
+        error.
+    extra_delay : float
+        Input delay added to the plant's own [s], >= 0; any value, not only multiples of dt.
+    disturbance : LoadDisturbance, optional
+        Input-referred load [rad] added to the applied angle; it passes the plant's input
+        delay like the stern plane does.
+    prefilter_time : float, optional
+        Time constant of the reference pre-filter [s], > 0; None for none.
+    prefilter_order : {1, 2}
+        1: 1/(T s + 1); 2: 1/(T s + 1)^2.
+    anti_windup : {'back_calculation', 'conditional', 'none'}
+        Integrator anti-windup, used when ki != 0.
+    tracking_time : float, optional
+        Back-calculation tracking time Tt [s]; default sqrt(Ti Td) with derivative action
+        and Ti without, Ti = kp/ki (Åström & Hägglund, *Advanced PID Control*, ch. 3, windup).
+    divergence_bound : float, optional
+        Stop when the Euclidean norm of the plant state exceeds this [SI]; default
+        1e6 max(1, max |command|).
+    observer : DisturbanceObserver, optional
+        A disturbance observer inside the loop, u_k = u_C,k - d_hat_k (see
+        :func:`auvdepth.simulation.observer.simulate_with_observer`).
+    saturation_window : float
+        Final fraction of the run [-] examined for permanent saturation.
+    backend : {'auto', 'numba', 'python'}
+        The compiled loop (numba, when installed) or the same functions interpreted;
+        equal results (to 1e-12).
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    InputError
+        For non-positive t_end, dt, saturation, rate limit or pre-filter time, dt > t_end,
+        too many samples, or malformed commands.
+    ModelError
+        For a transfer function with direct feedthrough.
+
+    Notes
+    -----
+    Discrete controller at t_k, with e_k = r_k - z_k and s_k = -z_k (or e_k):
+
+        D_k = alpha D_{k-1} + kd (1 - alpha) (s_k - s_{k-1}) / dt,   alpha = e^{-dt/Tf},
+        u_k = kp e_k + I_k + D_k,
+        I_{k+1} = I_k + ki dt e_k + (dt/Tt)(w_k - u_k)   (back-calculation).
+
+    The derivative filter kd s / (Tf s + 1) is discretised exactly for a measurement that
+    varies linearly between samples (ramp-invariant); with Tf = 0 this is the backward
+    difference kd (s_k - s_{k-1}) / dt, which is what a sampled ideal derivative is. The
+    integral is forward Euler, as in Åström & Hägglund's sampled PID. Conditional
+    integration skips the increment while the actuator limits and the increment would push
+    the command further past the limit.
+
+    Actuator, per sample: the command is clipped to the angles reachable in one sample,
+    [max(-sat, a_{k-1} - R dt / beta), min(sat, a_{k-1} + R dt / beta)], giving w_k, and
+    a_k = a_{k-1} + beta (w_k - a_{k-1}), beta = 1 - e^{-dt/Ta} (the exact ZOH
+    equivalent of the lag 1/(Ta s + 1)). Thus |a_k| <= sat and |a_k - a_{k-1}| <= R dt,
+    and w_k = u_k exactly when no limit acts, so anti-windup is inert in the linear
+    regime. a_k is held over the sample and enters the plant through the input delay.
+
+    The pre-filter acts on the continuous command (steps at their true times) and is
+    sampled exactly. A delay d = (n + f) dt is exact for any f (see
+    :func:`discretize_delayed_zoh`).
+
+    Examples
+    --------
+    >>> from auvdepth.models.ipdt import PAPER_IPDT
+    >>> res = simulate(PAPER_IPDT, ControllerGains(kp=0.2236, kd=0.3401), t_end=60.0, dt=0.01)
+    >>> round(float(res.depth[-1]), 4), res.diverged, round(res.metrics.rise_time, 2)
+    (1.0, False, 9.25)
+    """
+    if observer is not None and not isinstance(observer, DisturbanceObserver):
+        raise InputError(f"observer must be a DisturbanceObserver, got {type(observer).__name__}")
+    if not 0.0 < saturation_window <= 1.0:
+        raise InputError(f"saturation_window must be in (0, 1], got {saturation_window!r}")
+    if limit_on not in ("command", "state"):
+        raise InputError(f"limit_on must be 'command' or 'state', got {limit_on!r}")
+    if disturbance is not None and not isinstance(disturbance, LoadDisturbance):
+        raise InputError(
+            f"disturbance must be a LoadDisturbance, got {type(disturbance).__name__}"
+        )
+    setup = setup_run(
+        gains,
+        t_end=t_end,
+        dt=dt,
+        reference=reference,
+        saturation=saturation,
+        rate_limit=rate_limit,
+        actuator_time_constant=actuator_time_constant,
+        derivative_on=derivative_on,
+        extra_delay=extra_delay,
+        prefilter_time=prefilter_time,
+        prefilter_order=prefilter_order,
+        anti_windup=anti_windup,
+        tracking_time=tracking_time,
+        divergence_bound=divergence_bound,
+        limit_on=limit_on,
+        observer=None if observer is None else discretize_observer(observer, dt),
+    )
+    dt, time, messages = setup.dt, setup.time, list(setup.messages)
+    ss = as_state_space(plant, setup.extra_delay)
+    disc = discretize_delayed_zoh(ss.A, ss.B, dt, ss.delay)
+    if disc.delay_fraction > 0.0:
+        messages.append(
+            f"input delay {ss.delay:g} s = {disc.delay_steps + disc.delay_fraction:.6g} "
+            "samples; the fractional part is handled exactly (split ZOH step)"
+        )
+    if ss.delay >= time[-1]:
+        messages.append("the input delay is not shorter than the run: the depth never responds")
+    if observer is not None:
+        messages.append(
+            f"disturbance observer: lambda = {observer.time_constant:g} s on the nominal model "
+            f"K = {observer.gain:g} m/(s rad), d = {observer.dead_time:g} s, fed the applied "
+            "angle"
+        )
+    load = np.zeros((0, ss.A.shape[0]))
+    load_values = np.zeros_like(time)
+    if disturbance is not None:
+        load = load_increments(
+            ss.A, ss.B, dt, ss.delay, setup.n_steps, disturbance.start_time,
+            disturbance.magnitude, disturbance.ramp_rate,
+        )  # fmt: skip
+        load_values = disturbance.value(time)
+    c = setup.coeffs
+    states, command, applied, diverged, _ = run_record(
+        linear_plant(disc, ss.output_index, load, setup.divergence_bound),
+        c,
+        np.zeros(ss.A.shape[0]),
+        setup.reference,
+        time,
+        backend,
+    )
+    m = command.size
+    if diverged:
+        messages.append(
+            f"the loop diverged: the plant state exceeded {setup.divergence_bound:g} at "
+            f"t = {m * dt:g} s; the series stop at t = {time[m - 1]:g} s"
+        )
+    rho = loop_spectral_radius(disc, ss.output_index, c)
+    loop_stable = None if rho is None else rho < 1.0
+    if rho is None:
+        messages.append("stability of the linear loop not checked: the delay buffer is too long")
+    elif not loop_stable:
+        messages.append(
+            f"the linear sampled-data loop is not asymptotically stable "
+            f"(spectral radius {rho:.6g} >= 1)"
+        )
+    depth = states[:, ss.output_index].copy()
+    vehicle = ss.vehicle_indices
+    step_time = setup.commands[-1][0]
+    metrics = step_metrics(
+        time[:m],
+        setup.raw_reference[:m],
+        depth,
+        stern_plane=applied,
+        saturation=setup.saturation,
+        step_time=step_time if step_time <= time[m - 1] else None,
+        disturbance_time=None if disturbance is None else disturbance.start_time,
+    )
+
+    def series(i: int | None) -> FloatArray | None:
+        return None if i is None else readonly(states[:, i].copy())
+
+    result = SimulationResult(
+        time=readonly(time[:m].copy()),
+        reference=readonly(setup.raw_reference[:m].copy()),
+        filtered_reference=readonly(setup.reference[:m].copy()),
+        depth=readonly(depth),
+        stern_plane=readonly(applied),
+        stern_plane_command=readonly(command),
+        disturbance=readonly(load_values[:m].copy()),
+        heave_velocity=series(None if vehicle is None else vehicle[0]),
+        pitch=series(None if vehicle is None else vehicle[2]),
+        pitch_rate=series(None if vehicle is None else vehicle[1]),
+        metrics=metrics,
+        diverged=diverged,
+        loop_stable=loop_stable,
+        spectral_radius=rho,
+        messages=tuple(messages),
+        plant_kind=ss.kind,
+        dt=dt,
+        input_delay=ss.delay,
+        gains=gains,
+    )
+    # a load beyond the stern plane's authority is reported, not hidden
+    return flag_saturation(result, setup.saturation, disturbance, saturation_window)

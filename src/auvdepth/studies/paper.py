@@ -1,0 +1,335 @@
+"""The pipeline object: one vehicle through model -> IPDT -> tuning -> simulation.
+
+:func:`run_paper_study` carries out Kadam & Tiwari's whole pipeline on a vehicle (by default
+the paper's own) and keeps every intermediate result, printed values beside computed ones:
+
+1. the linear model and its errata (eqs. 14-17),
+2. IPDT fits (eq. 18, Fig. 2), the paper's K = 1.47, d = 0.5 s among them,
+3. Table II re-derived from eqs. (20)-(21) with the margins each design really achieves,
+   on the paper's IPDT model, on the correctly fitted one and on the full linear model,
+4. closed-loop simulations (Figs. 3, 4, 6, 7) on the IPDT and the full model,
+5. a design that meets its gain-margin specification (``gain-margin`` rule), verified.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from auvdepth.analysis.frequency import Margins, stability_margins
+from auvdepth.analysis.model import ModelAnalysis, analyse_model
+from auvdepth.design.tuning import TuningResult, tune
+from auvdepth.models.controller import ControllerGains
+from auvdepth.models.ipdt import IDENTIFICATION_METHODS, PAPER_IPDT, IPDTFit, IPDTModel, identify
+from auvdepth.models.paper import PRINTED_TABLE_II
+from auvdepth.models.transfer import TransferFunctionModel, step_response
+from auvdepth.models.vehicle import Vehicle, load_vehicle
+from auvdepth.simulation.linear import SimulationResult, simulate
+
+__all__ = ["DEFAULT_DEPTH_COMMANDS", "DesignCheck", "PaperStudy", "run_paper_study"]
+
+#: Depth-command sequence of the Fig. 6 reproduction: (time [s], depth [m]).
+DEFAULT_DEPTH_COMMANDS: tuple[tuple[float, float], ...] = (
+    (0.0, 1.0),
+    (25.0, 3.0),
+    (50.0, 2.0),
+    (75.0, 0.5),
+)
+#: Gain margins of Table II.
+TABLE_II_GAIN_MARGINS: tuple[float, ...] = (1.0, 2.0, 3.0)
+
+
+@dataclass(frozen=True)
+class DesignCheck:
+    """One controller design with its margins on each plant model and its simulations.
+
+    Parameters
+    ----------
+    label : str
+        Name of the design (``"paper Am=2"``).
+    tuning : TuningResult
+        The gains and what the rule reports.
+    margins : dict of str -> Margins
+        Achieved margins on ``"paper_ipdt"``, ``"fitted_ipdt"`` and ``"linear_model"``.
+    step : dict of str -> SimulationResult
+        Unit depth step on ``"paper_ipdt"`` and ``"linear_model"``.
+    """
+
+    label: str
+    requested_gain_margin: float
+    tuning: TuningResult
+    margins: dict[str, Margins]
+    step: dict[str, SimulationResult]
+
+    @property
+    def gains(self) -> ControllerGains:
+        """Controller gains."""
+        return self.tuning.gains
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary."""
+        return {
+            "label": self.label,
+            "requested_gain_margin": self.requested_gain_margin,
+            "kp": self.gains.kp,
+            "ki": self.gains.ki,
+            "kd": self.gains.kd,
+            "rule": self.tuning.rule,
+            "warnings": list(self.tuning.warnings),
+            "achieved": {k: m.to_dict() for k, m in self.margins.items()},
+            "step_metrics": {k: r.metrics.to_dict() for k, r in self.step.items()},
+            "step_diverged": {k: r.diverged for k, r in self.step.items()},
+        }
+
+
+@dataclass(frozen=True)
+class PaperStudy:
+    """Everything :func:`run_paper_study` computed (see the module docstring)."""
+
+    vehicle: Vehicle
+    analysis: ModelAnalysis
+    transfer_function: TransferFunctionModel
+    fits: dict[str, IPDTFit]
+    fitted: IPDTFit
+    fit_time: np.ndarray
+    fit_true_response: np.ndarray
+    table_ii: list[DesignCheck]
+    recommended: DesignCheck
+    command_runs: dict[str, SimulationResult]
+    dt: float
+    t_end: float
+    nonlinear: Any = None
+    load_rejection: Any = None
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def table_ii_rows(self) -> list[dict[str, Any]]:
+        """Table II printed vs recomputed, with the achieved gain margins."""
+        rows = []
+        for check in self.table_ii:
+            am = check.requested_gain_margin
+            kp_p, kd_p = PRINTED_TABLE_II.get(am, (math.nan, math.nan))
+            rows.append(
+                {
+                    "gain_margin_requested": am,
+                    "kp_printed": kp_p,
+                    "kd_printed": kd_p,
+                    "kp": check.gains.kp,
+                    "kd": check.gains.kd,
+                    "gain_margin_paper_ipdt": check.margins["paper_ipdt"].gain_margin,
+                    "gain_margin_fitted_ipdt": check.margins["fitted_ipdt"].gain_margin,
+                    "gain_margin_linear_model": check.margins["linear_model"].gain_margin,
+                    "stable_linear_model": check.margins["linear_model"].stable,
+                }
+            )
+        return rows
+
+    def to_dict(self) -> dict[str, Any]:
+        """The content of ``results.json``."""
+        a = self.analysis
+        return {
+            "vehicle": self.vehicle.to_dict(),
+            "printed_table_I": dict(self.vehicle.printed.get("table_I", {})),
+            "model": a.to_dict(),
+            "ipdt_fits": {k: f.to_dict() for k, f in self.fits.items()},
+            "fitted_ipdt": self.fitted.to_dict(),
+            "table_II": self.table_ii_rows(),
+            "designs": [c.to_dict() for c in self.table_ii],
+            "recommended_design": self.recommended.to_dict(),
+            "depth_command_runs": {k: r.to_dict() for k, r in self.command_runs.items()},
+            "nonlinear_verification": None if self.nonlinear is None else self.nonlinear.to_dict(),
+            "load_rejection": None
+            if self.load_rejection is None
+            else self.load_rejection.to_dict(),
+            "settings": self.settings,
+        }
+
+
+def _check(
+    label: str,
+    tuning: TuningResult,
+    am: float,
+    paper: IPDTModel,
+    fitted: IPDTModel,
+    tf: TransferFunctionModel,
+    plants: dict[str, Any],
+    dt: float,
+    t_end: float,
+) -> DesignCheck:
+    g = tuning.gains
+    margins = {
+        "paper_ipdt": stability_margins(g, paper),
+        "fitted_ipdt": stability_margins(g, fitted),
+        "linear_model": stability_margins(g, tf),
+    }
+    step = {
+        name: simulate(plant, g, t_end=t_end, dt=dt, reference=1.0)
+        for name, plant in plants.items()
+    }
+    return DesignCheck(label, am, tuning, margins, step)
+
+
+def run_paper_study(
+    vehicle: Vehicle | str = "kadam-tiwari",
+    convention: str | None = None,
+    *,
+    fit_method: str = "ramp-asymptote",
+    recommended_gain_margin: float = 2.0,
+    recommended_phase_margin: float | None = math.radians(60.0),
+    dt: float = 0.01,
+    t_end: float = 30.0,
+    commands: tuple[tuple[float, float], ...] = DEFAULT_DEPTH_COMMANDS,
+    verify_nonlinear: bool = True,
+    observer_time_constant: float | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> PaperStudy:
+    """Run Kadam & Tiwari's pipeline on a vehicle and check every step.
+
+    Parameters
+    ----------
+    vehicle : Vehicle or str
+        Vehicle, preset name or TOML path (default: the paper's).
+    convention : str, optional
+        Modelling convention (default: the vehicle's; ``paper`` for the paper's vehicle).
+    fit_method : str
+        IPDT identification method of the "correctly fitted" model (default: the exact
+        ramp asymptote).
+    recommended_gain_margin : float
+        Gain margin [-] of the recommended ``gain-margin`` design, > 1.
+    recommended_phase_margin : float or None
+        Phase margin [rad] of the recommended design (default 60 deg, MATLAB ``pidtune``'s
+        target); None for the largest-Kp design of the gain-margin family.
+    dt : float
+        Simulation sample time [s].
+    t_end : float
+        Duration of the step simulations [s].
+    commands : tuple of (time [s], depth [m])
+        Depth-command sequence of the Fig. 6 reproduction.
+    verify_nonlinear : bool
+        Also verify the Table II designs on the nonlinear vehicle
+        (:func:`auvdepth.studies.verify.verify_paper_designs`: the paper's vehicle and the DSRV
+        with the physically consistent convention and its actuator lag).
+    observer_time_constant : float, optional
+        lambda [s] of the disturbance observer in the load-rejection comparison (default
+        2 d of the paper's IPDT model, see
+        :func:`auvdepth.studies.load_rejection.compare_load_rejection`).
+    progress : callable, optional
+        Called with one line per stage.
+    """
+    say = progress or (lambda _msg: None)
+    veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
+    say("model: linear depth-plane model, transfer function, errata")
+    analysis = analyse_model(veh, convention)
+    tf = analysis.transfer_function
+    model = analysis.model
+
+    say("identify: IPDT fits of the open-loop depth response")
+    fits = {m: identify(tf, m) for m in IDENTIFICATION_METHODS}
+    fitted = fits[fit_method]
+    fit_time = np.linspace(0.0, fits[fit_method].window, 1001)
+    fit_true = step_response(tf, fit_time)
+    plants = {"paper_ipdt": PAPER_IPDT, "linear_model": model}
+
+    say("tune: Table II from eqs. (20)-(21) and the margins it achieves")
+    table_ii = []
+    for am in TABLE_II_GAIN_MARGINS:
+        res = tune("paper", PAPER_IPDT, gain_margin=am)
+        table_ii.append(
+            _check(
+                f"paper rule, Am = {am:g}",
+                res,
+                am,
+                PAPER_IPDT,
+                fitted.model,
+                tf,
+                plants,
+                dt,
+                t_end,
+            )
+        )
+
+    say("tune: a design that meets its gain margin on the fitted IPDT model")
+    rec = tune(
+        "gain-margin",
+        fitted.model,
+        gain_margin=recommended_gain_margin,
+        phase_margin=recommended_phase_margin,
+    )
+    pm_text = (
+        ""
+        if recommended_phase_margin is None
+        else f", PM = {math.degrees(recommended_phase_margin):g} deg"
+    )
+    recommended = _check(
+        f"gain-margin rule, Am = {recommended_gain_margin:g}{pm_text} on the fitted IPDT",
+        rec,
+        recommended_gain_margin,
+        PAPER_IPDT,
+        fitted.model,
+        tf,
+        {"fitted_ipdt": fitted.model, "linear_model": model},
+        dt,
+        t_end,
+    )
+
+    nonlinear = None
+    if verify_nonlinear:
+        from auvdepth.studies.verify import verify_paper_designs
+
+        say("verify: the Table II designs on the nonlinear vehicle (1 m and 20 m steps)")
+        nonlinear = verify_paper_designs()
+
+    from auvdepth.studies.load_rejection import compare_load_rejection
+
+    say("disturbance: PD, PD + observer and PID under a buoyancy offset")
+    load_rejection = compare_load_rejection(
+        PAPER_IPDT, model, gains_pd=table_ii[1].gains, time_constant=observer_time_constant
+    )
+
+    say("simulate: depth-command sequence (Fig. 6) on the IPDT and the full model")
+    t_cmd = max(commands[-1][0] + 25.0, t_end)
+    mid = table_ii[1].gains
+    command_runs = {
+        "paper Am=2 on paper IPDT": simulate(
+            PAPER_IPDT, mid, t_end=t_cmd, dt=dt, reference=list(commands)
+        ),
+        "paper Am=2 on linear model": simulate(
+            model, mid, t_end=t_cmd, dt=dt, reference=list(commands)
+        ),
+        "recommended on linear model": simulate(
+            model, recommended.gains, t_end=t_cmd, dt=dt, reference=list(commands)
+        ),
+    }
+    settings = {
+        "convention": model.convention,
+        "fit_method": fit_method,
+        "recommended_gain_margin": recommended_gain_margin,
+        "recommended_phase_margin_deg": None
+        if recommended_phase_margin is None
+        else math.degrees(recommended_phase_margin),
+        "dt": dt,
+        "t_end": t_end,
+        "depth_commands": [list(c) for c in commands],
+        "saturation_deg": 30.0,
+        "derivative_on": "measurement",
+    }
+    return PaperStudy(
+        vehicle=veh,
+        analysis=analysis,
+        transfer_function=tf,
+        fits=fits,
+        fitted=fitted,
+        fit_time=fit_time,
+        fit_true_response=fit_true,
+        table_ii=table_ii,
+        recommended=recommended,
+        command_runs=command_runs,
+        nonlinear=nonlinear,
+        load_rejection=load_rejection,
+        dt=dt,
+        t_end=t_end,
+        settings=settings,
+    )
