@@ -98,3 +98,7 @@ def poly(coeffs: Sequence[float] | np.ndarray, var: str = "s", digits: int = 6) 
         return "0"
     text = " ".join(terms)
     return text[2:] if text.startswith("+ ") else "-" + text[2:]
+
+
+def json_number(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)

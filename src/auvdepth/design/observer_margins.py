@@ -31,7 +31,7 @@ from auvdepth.design.observer import (
 )
 from auvdepth.errors import ModelError
 from auvdepth.models.controller import ControllerGains
-from auvdepth.simulation.metrics import json_number
+from auvdepth.textformat import json_number
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]

@@ -35,7 +35,7 @@ import csv
 import io
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import IO, Any, Literal
 
@@ -58,8 +58,9 @@ from auvdepth.simulation.loop import (
     run_loop,
     run_loop_compiled,
 )
-from auvdepth.simulation.metrics import StepMetrics, flag_saturation, json_number, step_metrics
+from auvdepth.simulation.metrics import StepMetrics, step_metrics
 from auvdepth.simulation.zoh import GRID_TOLERANCE, DelayedZOH, discretize_delayed_zoh
+from auvdepth.textformat import json_number
 
 __all__ = [
     "BACKENDS",
@@ -73,7 +74,9 @@ __all__ = [
     "StepMetrics",
     "discretize_delayed_zoh",
     "discretize_observer",
+    "flag_saturation",
     "loop_spectral_radius",
+    "permanent_saturation",
     "run_record",
     "simulate",
     "step_metrics",
@@ -671,3 +674,81 @@ def simulate(
     )
     # a load beyond the stern plane's authority is reported, not hidden
     return flag_saturation(result, setup.saturation, disturbance, saturation_window)
+
+
+# --------------------------------------------------------------------------- saturation
+
+
+def permanent_saturation(
+    result: SimulationResult,
+    saturation: float | None = math.radians(30.0),
+    *,
+    window_fraction: float = 0.2,
+) -> bool:
+    """True if the stern plane ends the run stuck at its limit while the error persists.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A run of :func:`auvdepth.simulation.linear.simulate` or
+        :func:`auvdepth.simulation.observer.simulate_with_observer`.
+    saturation : float or None
+        The travel limit the run used [rad]; None (no limit) gives False.
+    window_fraction : float
+        The final part of the run examined, in (0, 1] [-]; default the last 20 %.
+
+    Returns
+    -------
+    bool
+        The applied angle sits at the same limit (to 1e-9 relative) at every sample of the
+        window, and |error| at the end is not smaller than at the start of the window: the
+        load exceeds the control authority and no controller can hold the depth.
+    """
+    if not 0.0 < window_fraction <= 1.0:
+        raise InputError(f"window_fraction must be in (0, 1], got {window_fraction!r}")
+    if saturation is None or not math.isfinite(saturation):
+        return False
+    t = result.time
+    if t.size < 2:
+        return False
+    k = int(np.searchsorted(t, t[-1] - window_fraction * (t[-1] - t[0]), side="left"))
+    a = result.stern_plane[k:]
+    at_limit = np.abs(a) >= saturation * (1.0 - 1e-9)
+    same_side = bool(np.all(np.sign(a) == np.sign(a[0])))
+    e = result.reference - result.depth
+    return bool(np.all(at_limit) and same_side and abs(e[-1]) >= abs(e[k]))
+
+
+def saturation_message(
+    result: SimulationResult, saturation: float, load: LoadDisturbance | None, window: float
+) -> str:
+    e = result.reference - result.depth
+    k = int(np.searchsorted(result.time, result.time[-1] * (1.0 - window)))
+    side = "+" if result.stern_plane[-1] > 0 else "-"
+    msg = (
+        f"permanent saturation: the stern plane sits at its {side}"
+        f"{math.degrees(saturation):.4g} deg limit for the last {100 * window:g} % of the run "
+        f"and the depth error does not decay (|e| {abs(e[k]):.4g} m -> {abs(e[-1]):.4g} m)"
+    )
+    if load is not None:
+        peak = float(np.max(np.abs(result.disturbance)))
+        msg += f"; the load reaches {math.degrees(peak):.4g} deg equivalent stern-plane angle" + (
+            f", beyond the {math.degrees(saturation):.4g} deg authority: no controller "
+            "can hold the depth"
+            if peak >= saturation
+            else ""
+        )
+    return msg
+
+
+def flag_saturation(
+    result: SimulationResult,
+    saturation: float | None,
+    load: LoadDisturbance | None,
+    window: float,
+) -> SimulationResult:
+    """The result with a 'permanent saturation' message appended if that is what happened."""
+    if saturation is None or not permanent_saturation(result, saturation, window_fraction=window):
+        return result
+    msg = saturation_message(result, saturation, load, window)
+    return replace(result, messages=(*result.messages, msg))

@@ -10,8 +10,7 @@ inside its loop (:func:`auvdepth.simulation.loop.metrics_update`): one definitio
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -20,19 +19,12 @@ from auvdepth.errors import InputError
 from auvdepth.jit import numba_available
 from auvdepth.simulation.loop import MetricSettings, record_metrics, record_metrics_compiled
 from auvdepth.simulation.zoh import GRID_TOLERANCE
+from auvdepth.textformat import json_number
 from auvdepth.validation import finite, positive
 
-if TYPE_CHECKING:
-    from auvdepth.simulation.inputs import LoadDisturbance
-    from auvdepth.simulation.linear import SimulationResult
-
-__all__ = ["StepMetrics", "permanent_saturation", "step_metrics"]
+__all__ = ["StepMetrics", "step_metrics"]
 
 FloatArray = NDArray[np.float64]
-
-
-def json_number(x: float | None) -> float | None:
-    return None if x is None or not math.isfinite(x) else float(x)
 
 
 @dataclass(frozen=True)
@@ -218,78 +210,3 @@ def step_metrics(
         time_in_saturation=opt(7) if limited else None,
         recovery_time=recovery,
     )
-
-
-def permanent_saturation(
-    result: SimulationResult,
-    saturation: float | None = math.radians(30.0),
-    *,
-    window_fraction: float = 0.2,
-) -> bool:
-    """True if the stern plane ends the run stuck at its limit while the error persists.
-
-    Parameters
-    ----------
-    result : SimulationResult
-        A run of :func:`auvdepth.simulation.linear.simulate` or
-        :func:`auvdepth.simulation.observer.simulate_with_observer`.
-    saturation : float or None
-        The travel limit the run used [rad]; None (no limit) gives False.
-    window_fraction : float
-        The final part of the run examined, in (0, 1] [-]; default the last 20 %.
-
-    Returns
-    -------
-    bool
-        The applied angle sits at the same limit (to 1e-9 relative) at every sample of the
-        window, and |error| at the end is not smaller than at the start of the window: the
-        load exceeds the control authority and no controller can hold the depth.
-    """
-    if not 0.0 < window_fraction <= 1.0:
-        raise InputError(f"window_fraction must be in (0, 1], got {window_fraction!r}")
-    if saturation is None or not math.isfinite(saturation):
-        return False
-    t = result.time
-    if t.size < 2:
-        return False
-    k = int(np.searchsorted(t, t[-1] - window_fraction * (t[-1] - t[0]), side="left"))
-    a = result.stern_plane[k:]
-    at_limit = np.abs(a) >= saturation * (1.0 - 1e-9)
-    same_side = bool(np.all(np.sign(a) == np.sign(a[0])))
-    e = result.reference - result.depth
-    return bool(np.all(at_limit) and same_side and abs(e[-1]) >= abs(e[k]))
-
-
-def saturation_message(
-    result: SimulationResult, saturation: float, load: LoadDisturbance | None, window: float
-) -> str:
-    e = result.reference - result.depth
-    k = int(np.searchsorted(result.time, result.time[-1] * (1.0 - window)))
-    side = "+" if result.stern_plane[-1] > 0 else "-"
-    msg = (
-        f"permanent saturation: the stern plane sits at its {side}"
-        f"{math.degrees(saturation):.4g} deg limit for the last {100 * window:g} % of the run "
-        f"and the depth error does not decay (|e| {abs(e[k]):.4g} m -> {abs(e[-1]):.4g} m)"
-    )
-    if load is not None:
-        peak = float(np.max(np.abs(result.disturbance)))
-        msg += f"; the load reaches {math.degrees(peak):.4g} deg equivalent stern-plane angle" + (
-            f", beyond the {math.degrees(saturation):.4g} deg authority: no controller "
-            "can hold the depth"
-            if peak >= saturation
-            else ""
-        )
-    return msg
-
-
-def flag_saturation(
-    result: SimulationResult,
-    saturation: float | None,
-    load: LoadDisturbance | None,
-    window: float,
-) -> SimulationResult:
-    """The result with a 'permanent saturation' message appended if that is what happened."""
-    if saturation is None or not permanent_saturation(result, saturation, window_fraction=window):
-        return result
-    msg = saturation_message(result, saturation, load, window)
-    return replace(result, messages=(*result.messages, msg))

@@ -14,7 +14,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from auvdepth.errors import InputError
 from auvdepth.models.controller import ControllerGains
-from auvdepth.simulation.metrics import json_number, step_metrics
+from auvdepth.simulation.metrics import step_metrics
+from auvdepth.textformat import json_number
 
 FloatArray = NDArray[np.float64]
 

@@ -26,9 +26,8 @@ from auvdepth.simulation.linear import (
     discretize_observer,
     simulate,
 )
-from auvdepth.simulation.metrics import permanent_saturation
 
-__all__ = ["disturbance_estimate", "permanent_saturation", "simulate_with_observer"]
+__all__ = ["disturbance_estimate", "simulate_with_observer"]
 
 
 def simulate_with_observer(

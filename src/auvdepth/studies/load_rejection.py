@@ -28,10 +28,11 @@ from auvdepth.simulation.linear import (
     LoadDisturbance,
     Reference,
     SimulationResult,
+    permanent_saturation,
     simulate,
 )
-from auvdepth.simulation.metrics import json_number
-from auvdepth.simulation.observer import permanent_saturation, simulate_with_observer
+from auvdepth.simulation.observer import simulate_with_observer
+from auvdepth.textformat import json_number
 
 __all__ = [
     "CONTROLLERS",
