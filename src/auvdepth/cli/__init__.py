@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from types import FrameType
 
 from auvdepth import __version__
-from auvdepth.cli._common import _Parser, parse_commands, parse_disturbance
+from auvdepth.cli.common import Parser, parse_commands, parse_disturbance
 from auvdepth.errors import AuvdepthError
 
 __all__ = ["build_parser", "main", "parse_commands", "parse_disturbance"]
@@ -34,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``auvdepth`` command."""
     from auvdepth.cli import design, model, robustness, run, verify
 
-    parser = _Parser(
+    parser = Parser(
         prog="auvdepth",
         description="Design, verify and simulate the depth autopilot of an AUV "
         "(Kadam & Tiwari's IPDT + PD method, with exact time-delay analysis).",
@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="on an unexpected error, print the Python traceback (for a bug report); "
         "give it before the command: auvdepth --debug COMMAND ...",
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for module in (model, design, run, verify, robustness):
         module.register(sub)
     return parser

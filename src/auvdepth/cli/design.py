@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from auvdepth.cli._common import _ipdt_from_args, _json_arg, _out, _tune_plant_args
+from auvdepth.cli.common import emit, ipdt_from_args, json_arg, tune_plant_args
 from auvdepth.textformat import dumps, fmt, table
 
 
@@ -16,7 +16,7 @@ def _tuning_plant(args: argparse.Namespace) -> tuple[Any, Any, str]:
     from auvdepth.analysis.model import load_depth_transfer_function
     from auvdepth.models.ipdt import PAPER_IPDT, identify
 
-    ipdt = _ipdt_from_args(args)
+    ipdt = ipdt_from_args(args)
     full = None
     if args.vehicle is not None:
         full = load_depth_transfer_function(args.vehicle, args.convention, args.speed)
@@ -42,10 +42,10 @@ def _margin_rows(m: Any) -> list[list[Any]]:
 
 
 def _print_margins(title: str, m: Any) -> None:
-    _out(title)
-    _out(table(["quantity", "value"], _margin_rows(m)))
+    emit(title)
+    emit(table(["quantity", "value"], _margin_rows(m)))
     for msg in m.messages:
-        _out(f"note: {msg}")
+        emit(f"note: {msg}")
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
@@ -55,10 +55,10 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
     if args.list:
         if args.json:
-            _out(dumps([r.to_dict() for r in RULES.values()]))
+            emit(dumps([r.to_dict() for r in RULES.values()]))
         else:
             for rule in RULES.values():
-                _out(
+                emit(
                     f"{rule.name}\n  form:      {rule.controller_form}\n"
                     f"  specifies: {rule.specifies}\n  source:    {rule.citation}"
                 )
@@ -68,7 +68,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         am = 2.0 if args.gain_margin is None else args.gain_margin
         rows = compare_rules(plant, full, gain_margin=am)
         if args.json:
-            _out(
+            emit(
                 dumps(
                     {
                         "gain": plant.gain,
@@ -79,7 +79,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
                 )
             )
             return 0
-        _out(
+        emit(
             f"IPDT K = {fmt(plant.gain)} m/(s rad), d = {fmt(plant.dead_time)} s ({where}); "
             f"Am = {fmt(am)} for the rules that take one"
         )
@@ -104,10 +104,10 @@ def _cmd_tune(args: argparse.Namespace) -> int:
                 f = r.full_model
                 line += [f.gain_margin, f.phase_margin_deg, f.max_sensitivity, f.stable]
             body.append(line)
-        _out(table(headers, body, digits=4))
+        emit(table(headers, body, digits=4))
         for r in rows:
             for w in r.warnings:
-                _out(f"warning ({r.rule}): {w}")
+                emit(f"warning ({r.rule}): {w}")
         return 0
     if args.rule is None:
         from auvdepth.errors import InputError
@@ -131,13 +131,13 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         data["plant"] = {"gain": plant.gain, "dead_time": plant.dead_time, "source": where}
         if full_m is not None:
             data["full_model"] = full_m.to_dict()
-        _out(dumps(data))
+        emit(dumps(data))
         return 0
-    _out(
+    emit(
         f"rule {res.rule} on K = {fmt(plant.gain)} m/(s rad), d = {fmt(plant.dead_time)} s "
         f"({where}): {RULES[res.rule].citation}"
     )
-    _out(
+    emit(
         table(
             ["gain", "value"],
             [
@@ -148,7 +148,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         )
     )
     for n in res.notes:
-        _out(f"note: {n}")
+        emit(f"note: {n}")
     _print_margins("\nachieved on the IPDT model (exact delay):", res.achieved)
     if full_m is not None:
         _print_margins("\nachieved on the full linear model:", full_m)
@@ -162,7 +162,7 @@ def _cmd_margins(args: argparse.Namespace) -> int:
     from auvdepth.errors import InputError
     from auvdepth.models.controller import ControllerGains
 
-    ipdt = _ipdt_from_args(args)
+    ipdt = ipdt_from_args(args)
     if ipdt is None and args.vehicle is None:
         raise InputError("give the plant: --gain K --dead-time D, and/or --vehicle NAME")
     gains = ControllerGains(
@@ -187,7 +187,7 @@ def _cmd_margins(args: argparse.Namespace) -> int:
         data["plant"] = results[0][0]
         if len(results) > 1:
             data["full_model"] = results[1][1].to_dict()
-        _out(dumps(data))
+        emit(dumps(data))
         return 0
     for title, m in results:
         _print_margins(
@@ -209,7 +209,7 @@ def register(sub: Any) -> None:
         "--dead-time, else the IPDT fit of --vehicle, else the paper's K = 1.47, d = 0.5 s. "
         "Rules: " + ", ".join(_RULES),
     )
-    _tune_plant_args(p)
+    tune_plant_args(p)
     p.add_argument("--rule", default=None, metavar="NAME", help="tuning rule (see --list)")
     p.add_argument(
         "--gain-margin",
@@ -241,7 +241,7 @@ def register(sub: Any) -> None:
         "the full model with --vehicle)",
     )
     p.add_argument("--list", action="store_true", help="list the rules with their sources")
-    _json_arg(p)
+    json_arg(p)
     p.set_defaults(handler=_cmd_tune)
 
     p = sub.add_parser(
@@ -251,7 +251,7 @@ def register(sub: Any) -> None:
         "sensitivity and a stability verdict valid for delay (also neutral) loops, for "
         "C(s) = kp + ki/s + kd s/(Tf s + 1) on an IPDT model and/or a vehicle's full model.",
     )
-    _tune_plant_args(p, fit=False)
+    tune_plant_args(p, fit=False)
     p.add_argument(
         "--extra-delay",
         type=float,
@@ -269,5 +269,5 @@ def register(sub: Any) -> None:
         metavar="TF",
         help="derivative filter time constant [s] (default 0)",
     )
-    _json_arg(p)
+    json_arg(p)
     p.set_defaults(handler=_cmd_margins)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from auvdepth.cli._common import _convention_arg, _json_arg, _out, _speed_arg, _vehicle_arg
+from auvdepth.cli.common import convention_arg, emit, json_arg, speed_arg, vehicle_arg
 from auvdepth.textformat import dumps, fmt, matrix, poly, table
 
 
@@ -15,14 +15,14 @@ def _cmd_presets(args: argparse.Namespace) -> int:
 
     vehicles = [load_vehicle(n) for n in list_presets()]
     if args.json:
-        _out(dumps([v.summary() for v in vehicles]))
+        emit(dumps([v.summary() for v in vehicles]))
         return 0
     rows = [[v.name, v.title, fmt(v.length), fmt(v.speed), v.default_convention] for v in vehicles]
-    _out(table(["name", "vehicle", "L [m]", "u0 [m/s]", "convention"], rows))
+    emit(table(["name", "vehicle", "L [m]", "u0 [m/s]", "convention"], rows))
     for v in vehicles:
-        _out(f"\n{v.name}: {v.provenance.get('citation', '')}")
+        emit(f"\n{v.name}: {v.provenance.get('citation', '')}")
         if v.provenance.get("origin"):
-            _out(f"  origin: {v.provenance['origin']}")
+            emit(f"  origin: {v.provenance['origin']}")
     return 0
 
 
@@ -33,9 +33,9 @@ def _cmd_model(args: argparse.Namespace) -> int:
     if args.compare_conventions:
         rows = compare_conventions(args.vehicle, args.speed)
         if args.json:
-            _out(dumps([r.to_dict() for r in rows]))
+            emit(dumps([r.to_dict() for r in rows]))
             return 0
-        _out(
+        emit(
             table(
                 [
                     "convention",
@@ -63,7 +63,7 @@ def _cmd_model(args: argparse.Namespace) -> int:
         return 0
     a = analyse_model(args.vehicle, args.convention, args.speed)
     if args.json:
-        _out(dumps(a.to_dict()))
+        emit(dumps(a.to_dict()))
         return 0
     m = a.model
     lines = [
@@ -93,19 +93,19 @@ def _cmd_model(args: argparse.Namespace) -> int:
         "zeros: " + (", ".join(fmt(z, 5) for z in a.zeros) or "none"),
     ]
     lines += [f"note: {n}" for n in a.warnings]
-    _out("\n".join(lines))
+    emit("\n".join(lines))
     if a.errata:
-        _out("\nPrinted in the paper vs computed from its own inputs:")
-        _out(
+        emit("\nPrinted in the paper vs computed from its own inputs:")
+        emit(
             table(
                 ["quantity", "printed", "computed", "status"],
                 [[e.quantity, e.printed, e.computed, e.status] for e in a.errata],
             )
         )
         notes = [e for e in a.errata if e.status != "agrees"]
-        _out("\nWhy they differ:")
+        emit("\nWhy they differ:")
         for e in notes:
-            _out(f"- {e.quantity}: {e.explanation}")
+            emit(f"- {e.quantity}: {e.explanation}")
     return 0
 
 
@@ -118,10 +118,10 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     methods = list(IDENTIFICATION_METHODS) if args.method == "all" else [args.method]
     fits = [identify(tf, m, window=args.window) for m in methods]
     if args.json:
-        _out(dumps(fits[0].to_dict() if len(fits) == 1 else [f.to_dict() for f in fits]))
+        emit(dumps(fits[0].to_dict() if len(fits) == 1 else [f.to_dict() for f in fits]))
         return 0
-    _out(f"IPDT fits K e^(-d s)/s of {tf.label}, error over 0..{fmt(fits[0].window)} s:")
-    _out(
+    emit(f"IPDT fits K e^(-d s)/s of {tf.label}, error over 0..{fmt(fits[0].window)} s:")
+    emit(
         table(
             ["method", "K [m/(s rad)]", "d [s]", "rmse [m/rad]", "max err [m/rad]", "end ratio"],
             [[f.method, f.gain, f.dead_time, f.fit_rmse, f.max_error, f.end_ratio] for f in fits],
@@ -129,7 +129,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     )
     for f in fits:
         for n in f.notes:
-            _out(f"- {f.method}: {n}")
+            emit(f"- {f.method}: {n}")
     return 0
 
 
@@ -140,7 +140,7 @@ def register(sub: Any) -> None:
         help="list the built-in vehicles and their sources",
         description="List the built-in vehicle presets with their citations.",
     )
-    _json_arg(p)
+    json_arg(p)
     p.set_defaults(handler=_cmd_presets)
 
     p = sub.add_parser(
@@ -150,15 +150,15 @@ def register(sub: Any) -> None:
         "the depth transfer function Z/delta_s, its integrator split, poles and zeros, and "
         "for the paper's vehicle the table of printed vs computed values.",
     )
-    _vehicle_arg(p)
-    _convention_arg(p)
-    _speed_arg(p)
+    vehicle_arg(p)
+    convention_arg(p)
+    speed_arg(p)
     p.add_argument(
         "--compare-conventions",
         action="store_true",
         help="tabulate every applicable convention side by side",
     )
-    _json_arg(p)
+    json_arg(p)
     p.set_defaults(handler=_cmd_model)
 
     from auvdepth.models.ipdt import IDENTIFICATION_METHODS
@@ -169,9 +169,9 @@ def register(sub: Any) -> None:
         description="Approximate the depth transfer function by K e^(-d s)/s (paper eq. 18). "
         "Methods: " + "; ".join(f"{k}: {v}" for k, v in IDENTIFICATION_METHODS.items()),
     )
-    _vehicle_arg(p)
-    _convention_arg(p)
-    _speed_arg(p)
+    vehicle_arg(p)
+    convention_arg(p)
+    speed_arg(p)
     p.add_argument(
         "--method",
         default="all",
@@ -186,5 +186,5 @@ def register(sub: Any) -> None:
         help="time window of the fit error and of the least-squares fit [s] "
         "(default: ten times the lag plus the slowest time constant, >= 5 s)",
     )
-    _json_arg(p)
+    json_arg(p)
     p.set_defaults(handler=_cmd_identify)

@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from auvdepth.cli._common import _check_out_folder, _convention_arg, _json_arg, _out, _vehicle_arg
+from auvdepth.cli.common import check_out_folder, convention_arg, emit, json_arg, vehicle_arg
 from auvdepth.textformat import dumps
 
 
@@ -15,7 +15,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     from auvdepth.studies.robustness import format_robustness, run_robustness
     from auvdepth.studies.scaleout import check_dask_address, check_dask_timeout
 
-    _check_out_folder(args.out, args.force)  # before the work, not after it
+    check_out_folder(args.out, args.force)  # before the work, not after it
     check_dask_timeout(args.dask_timeout)
     if args.dask is not None:
         check_dask_address(args.dask)
@@ -47,7 +47,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
         force=args.force,
         progress=None if not args.no_progress else False,
     )
-    _out(dumps(result.to_dict()) if args.json else format_robustness(result))
+    emit(dumps(result.to_dict()) if args.json else format_robustness(result))
     return 0
 
 
@@ -65,8 +65,8 @@ def register(sub: Any) -> None:
         "plane and margins, and the fractions of diverged / unsettled variants. Seeded and "
         "bit-reproducible, also on Dask (--dask).",
     )
-    _vehicle_arg(p)
-    _convention_arg(p)
+    vehicle_arg(p)
+    convention_arg(p)
     p.add_argument(
         "--rule",
         default="paper",
@@ -162,5 +162,5 @@ def register(sub: Any) -> None:
         action="store_true",
         help="no progress bar (shown by default when stderr is a terminal)",
     )
-    _json_arg(p)
+    json_arg(p)
     p.set_defaults(handler=_cmd_robustness)

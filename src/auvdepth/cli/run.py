@@ -6,22 +6,22 @@ import argparse
 import sys
 from typing import Any
 
-from auvdepth.cli._common import (
-    _atomic_write,
-    _check_writable,
-    _convention_arg,
-    _fig_format,
-    _gains_from_args,
-    _ipdt_for_tuning,
-    _json_arg,
-    _out,
-    _plant_args,
-    _plant_from_args,
-    _refuse_existing,
-    _rule_args,
-    _vehicle_arg,
+from auvdepth.cli.common import (
+    atomic_write,
+    check_writable,
+    convention_arg,
+    emit,
+    figure_format,
+    gains_from_args,
+    ipdt_for_tuning,
+    json_arg,
     parse_commands,
     parse_disturbance,
+    plant_args,
+    plant_from_args,
+    refuse_existing,
+    rule_args,
+    vehicle_arg,
 )
 from auvdepth.textformat import dumps, fmt, table
 
@@ -39,12 +39,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     for path in (args.csv, args.plot, args.plot_states):
         if path is not None:
-            _check_writable(path)
+            check_writable(path)
     for path in (args.plot, args.plot_states):
         if path is not None:
-            _fig_format(path)
-    plant, kind = _plant_from_args(args)
-    gains, notes = _gains_from_args(args)
+            figure_format(path)
+    plant, kind = plant_from_args(args)
+    gains, notes = gains_from_args(args)
     reference: Any = args.step if args.commands is None else parse_commands(args.commands)
     disturbance = None if args.disturbance is None else parse_disturbance(args.disturbance)
     if args.saturation_deg is not None:
@@ -70,7 +70,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         from auvdepth.design.observer_margins import observer_stability_margins
         from auvdepth.simulation.observer import simulate_with_observer
 
-        nominal = _ipdt_for_tuning(args)
+        nominal = ipdt_for_tuning(args)
         obs = DisturbanceObserver.from_ipdt(nominal, args.observer)
         run = simulate_with_observer
         run_kwargs["observer"] = obs
@@ -107,24 +107,24 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         prefilter_time=args.prefilter_time,
     )
     if args.csv is not None:
-        _atomic_write(args.csv, result.write_csv)
+        atomic_write(args.csv, result.write_csv)
     if args.plot is not None:
         from auvdepth.report.figures import figure_states, figure_step
 
         fig = figure_step({"depth": result}, "auvdepth simulate")
-        _atomic_write(args.plot, lambda p: fig.savefig(p, dpi=130, format=_fig_format(args.plot)))
+        atomic_write(args.plot, lambda p: fig.savefig(p, dpi=130, format=figure_format(args.plot)))
         if kind == "linear" and args.plot_states:
             sfig = figure_states({"vehicle": result}, "auvdepth simulate: vehicle states")
-            _atomic_write(
+            atomic_write(
                 args.plot_states,
-                lambda p: sfig.savefig(p, dpi=130, format=_fig_format(args.plot_states)),
+                lambda p: sfig.savefig(p, dpi=130, format=figure_format(args.plot_states)),
             )
     data = result.to_dict()
     data["notes"] = notes
     if observer_info is not None:
         data.update(observer_info)
     if args.json:
-        _out(dumps(data))
+        emit(dumps(data))
         return 0
     m = result.metrics
     rows: list[list[Any]] = [
@@ -140,13 +140,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         ["diverged", result.diverged],
         ["linear loop stable", result.loop_stable],
     ]
-    _out(
+    emit(
         f"plant {result.plant_kind}; kp = {fmt(gains.kp)}, ki = {fmt(gains.ki)}, "
         f"kd = {fmt(gains.kd)}; dt = {fmt(args.dt)} s, t_end = {fmt(args.t_end)} s"
     )
-    _out(table(["metric", "value"], rows))
+    emit(table(["metric", "value"], rows))
     for n in [*notes, *result.messages]:
-        _out(f"note: {n}")
+        emit(f"note: {n}")
     return 0
 
 
@@ -162,7 +162,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     positive("--dt", args.dt)
     positive("--t-end", args.t_end)
     if not args.force:
-        _refuse_existing(args.out)  # before the work, not after it
+        refuse_existing(args.out)  # before the work, not after it
     start = time.perf_counter()
 
     def say(msg: str) -> None:
@@ -186,7 +186,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     out = write_reproduction(study, args.out, force=args.force, progress=say)
     say(f"done: {out / 'report.html'}")
     if args.json:
-        _out(
+        emit(
             dumps(
                 {
                     "out": str(out),
@@ -197,7 +197,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         )
     else:
         rows = study.table_ii_rows()
-        _out(
+        emit(
             table(
                 [
                     "Am",
@@ -225,7 +225,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
                 digits=5,
             )
         )
-        _out(f"wrote {out}/results.json, {out}/figures/, {out}/report.html")
+        emit(f"wrote {out}/results.json, {out}/figures/, {out}/report.html")
     return 0
 
 
@@ -238,7 +238,7 @@ def register(sub: Any) -> None:
         "hold, exact (also fractional) input delay, stern-plane saturation, rate limit and "
         "lag, derivative on the measurement by default.",
     )
-    _plant_args(p)
+    plant_args(p)
     p.add_argument(
         "--extra-delay",
         type=float,
@@ -256,7 +256,7 @@ def register(sub: Any) -> None:
         metavar="TF",
         help="derivative filter time constant [s] (default 0: none)",
     )
-    _rule_args(p)
+    rule_args(p)
     p.add_argument(
         "--step",
         type=float,
@@ -347,7 +347,7 @@ def register(sub: Any) -> None:
         metavar="FILE",
         help="write heave velocity, pitch and pitch rate (vehicle only)",
     )
-    _json_arg(p)
+    json_arg(p)
     p.set_defaults(handler=_cmd_simulate)
 
     p = sub.add_parser(
@@ -358,8 +358,8 @@ def register(sub: Any) -> None:
         "Figs. 2-9, each on the IPDT and the full model) and a self-contained DIR/report.html. "
         "Writes atomically: a failure leaves no partial output.",
     )
-    _vehicle_arg(p)
-    _convention_arg(p)
+    vehicle_arg(p)
+    convention_arg(p)
     p.add_argument(
         "--out",
         default="auvdepth-reproduce",
@@ -413,5 +413,5 @@ def register(sub: Any) -> None:
         "(default 2 d = 1 s)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    _json_arg(p)
+    json_arg(p)
     p.set_defaults(handler=_cmd_reproduce)

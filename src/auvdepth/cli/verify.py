@@ -8,14 +8,14 @@ import sys
 import time
 from typing import Any
 
-from auvdepth.cli._common import (
-    _check_out_folder,
-    _convention_arg,
-    _json_arg,
-    _out,
-    _rule_args,
-    _speed_arg,
-    _vehicle_arg,
+from auvdepth.cli.common import (
+    check_out_folder,
+    convention_arg,
+    emit,
+    json_arg,
+    rule_args,
+    speed_arg,
+    vehicle_arg,
 )
 from auvdepth.textformat import dumps
 
@@ -42,7 +42,7 @@ def _saturation(text: str | None) -> float | None:
 def _cmd_verify(args: argparse.Namespace) -> int:
     from auvdepth.studies.verify import run_verification, verify_paper_designs, write_verification
 
-    _check_out_folder(args.out, args.force)  # before the work, not after it
+    check_out_folder(args.out, args.force)  # before the work, not after it
     start = time.perf_counter()
 
     def say(msg: str) -> None:
@@ -56,9 +56,9 @@ def _cmd_verify(args: argparse.Namespace) -> int:
             steps=tuple(args.steps), dt=args.dt, tolerance=tolerance, progress=say
         )
         if args.json:
-            _out(dumps(paper.to_dict()))
+            emit(dumps(paper.to_dict()))
         else:
-            _out("\n".join(paper.summary()))
+            emit("\n".join(paper.summary()))
         return 0
     if args.rule is None:
         from auvdepth.errors import InputError
@@ -89,11 +89,11 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     if args.out:
         write_verification(result, args.out, force=args.force, progress=say)
     if args.json:
-        _out(dumps(result.to_dict()))
+        emit(dumps(result.to_dict()))
     else:
-        _out("\n".join(result.summary()))
+        emit("\n".join(result.summary()))
         if args.out:
-            _out(f"wrote {args.out}/verification.json, figures/, series/, verification.html")
+            emit(f"wrote {args.out}/verification.json, figures/, series/, verification.html")
     if args.strict and not result.verified:
         return 1
     return 0
@@ -112,10 +112,10 @@ def register(sub: Any) -> None:
         "an IPDT design needs an inner pitch loop first. Exit status 1 with --strict when the "
         "design is not verified.",
     )
-    _vehicle_arg(p)
-    _convention_arg(p)
-    _speed_arg(p)
-    _rule_args(p)
+    vehicle_arg(p)
+    convention_arg(p)
+    speed_arg(p)
+    rule_args(p)
     p.add_argument(
         "--closed-loop-time-constant",
         type=float,
@@ -203,5 +203,5 @@ def register(sub: Any) -> None:
         "--strict", action="store_true", help="exit status 1 when the design is not verified"
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    _json_arg(p)
+    json_arg(p)
     p.set_defaults(handler=_cmd_verify)

@@ -11,18 +11,18 @@ from pathlib import Path
 from typing import Any
 
 
-class _Parser(argparse.ArgumentParser):
+class Parser(argparse.ArgumentParser):
     """ArgumentParser whose errors are one line and exit status 2."""
 
     def error(self, message: str) -> Any:
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
-def _out(text: str) -> None:
+def emit(text: str) -> None:
     sys.stdout.write(text if text.endswith("\n") else text + "\n")
 
 
-def _vehicle_arg(p: argparse.ArgumentParser, default: str | None = "kadam-tiwari") -> None:
+def vehicle_arg(p: argparse.ArgumentParser, default: str | None = "kadam-tiwari") -> None:
     p.add_argument(
         "--vehicle",
         default=default,
@@ -32,7 +32,7 @@ def _vehicle_arg(p: argparse.ArgumentParser, default: str | None = "kadam-tiwari
     )
 
 
-def _convention_arg(p: argparse.ArgumentParser) -> None:
+def convention_arg(p: argparse.ArgumentParser) -> None:
     from auvdepth.models.linear import CONVENTIONS
 
     p.add_argument(
@@ -44,7 +44,7 @@ def _convention_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _speed_arg(p: argparse.ArgumentParser) -> None:
+def speed_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--speed",
         type=float,
@@ -54,7 +54,7 @@ def _speed_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _json_arg(p: argparse.ArgumentParser) -> None:
+def json_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
@@ -142,7 +142,7 @@ def parse_commands(text: str) -> list[tuple[float, float]]:
     return pairs
 
 
-def _ipdt_from_args(args: argparse.Namespace) -> Any:
+def ipdt_from_args(args: argparse.Namespace) -> Any:
     """The IPDT model of --gain/--dead-time, or None when neither is given."""
     from auvdepth.errors import InputError
     from auvdepth.models.ipdt import IPDTModel
@@ -152,29 +152,29 @@ def _ipdt_from_args(args: argparse.Namespace) -> Any:
     return None if args.gain is None else IPDTModel(args.gain, args.dead_time, label="IPDT")
 
 
-def _plant_from_args(args: argparse.Namespace) -> tuple[Any, str]:
+def plant_from_args(args: argparse.Namespace) -> tuple[Any, str]:
     """The plant of a command: an IPDT model (--gain/--dead-time) or a vehicle model."""
     from auvdepth.analysis.model import analyse_model
 
-    ipdt = _ipdt_from_args(args)
+    ipdt = ipdt_from_args(args)
     if ipdt is not None:
         return ipdt, "ipdt"
     return analyse_model(args.vehicle, args.convention, args.speed).model, "linear"
 
 
-def _ipdt_for_tuning(args: argparse.Namespace) -> Any:
+def ipdt_for_tuning(args: argparse.Namespace) -> Any:
     """--gain/--dead-time, else the --fit-method IPDT fit of the vehicle."""
     from auvdepth.analysis.model import load_depth_transfer_function
     from auvdepth.models.ipdt import identify
 
-    ipdt = _ipdt_from_args(args)
+    ipdt = ipdt_from_args(args)
     if ipdt is not None:
         return ipdt
     tf = load_depth_transfer_function(args.vehicle, args.convention, args.speed)
     return identify(tf, args.fit_method).model
 
 
-def _gains_from_args(args: argparse.Namespace) -> tuple[Any, list[str]]:
+def gains_from_args(args: argparse.Namespace) -> tuple[Any, list[str]]:
     import math
 
     from auvdepth.errors import InputError
@@ -186,7 +186,7 @@ def _gains_from_args(args: argparse.Namespace) -> tuple[Any, list[str]]:
             raise InputError("give either --rule or --kp/--ki/--kd, not both")
         from auvdepth.design.tuning import tune
 
-        ipdt = _ipdt_for_tuning(args)
+        ipdt = ipdt_for_tuning(args)
         pm = None if args.phase_margin_deg is None else math.radians(args.phase_margin_deg)
         res = tune(args.rule, ipdt, gain_margin=args.gain_margin, phase_margin=pm)
         notes += [
@@ -242,7 +242,7 @@ def _output_file(path: str) -> Path:
     return target
 
 
-def _atomic_write(path: str, write: Callable[[str], None]) -> None:
+def atomic_write(path: str, write: Callable[[str], None]) -> None:
     """Write a regular file through a temporary name in its folder, then rename it over it."""
     import os
     import tempfile
@@ -266,11 +266,11 @@ def _atomic_write(path: str, write: Callable[[str], None]) -> None:
         raise
 
 
-def _check_writable(path: str) -> None:
+def check_writable(path: str) -> None:
     _output_file(path)
 
 
-def _fig_format(path: str) -> str:
+def figure_format(path: str) -> str:
     from pathlib import Path
 
     from auvdepth.errors import OutputError
@@ -281,7 +281,7 @@ def _fig_format(path: str) -> str:
     return ext
 
 
-def _check_out_folder(out: str | None, force: bool) -> None:
+def check_out_folder(out: str | None, force: bool) -> None:
     """Check an --out folder before the work (see :func:`auvdepth.report.html.check_output_dir`):
     not a file or device, not existing without --force, creatable."""
     if out is None:
@@ -291,8 +291,8 @@ def _check_out_folder(out: str | None, force: bool) -> None:
     check_output_dir(out, force)
 
 
-def _refuse_existing(out: str) -> None:
-    _check_out_folder(out, force=False)
+def refuse_existing(out: str) -> None:
+    check_out_folder(out, force=False)
 
 
 def _ipdt_args(p: argparse.ArgumentParser, what: str) -> None:
@@ -312,11 +312,11 @@ def _ipdt_args(p: argparse.ArgumentParser, what: str) -> None:
     )
 
 
-def _tune_plant_args(p: argparse.ArgumentParser, fit: bool = True) -> None:
+def tune_plant_args(p: argparse.ArgumentParser, fit: bool = True) -> None:
     _ipdt_args(p, "IPDT model")
-    _vehicle_arg(p, default=None)
-    _convention_arg(p)
-    _speed_arg(p)
+    vehicle_arg(p, default=None)
+    convention_arg(p)
+    speed_arg(p)
     if fit:
         from auvdepth.models.ipdt import IDENTIFICATION_METHODS
 
@@ -329,14 +329,14 @@ def _tune_plant_args(p: argparse.ArgumentParser, fit: bool = True) -> None:
         )
 
 
-def _plant_args(p: argparse.ArgumentParser) -> None:
-    _vehicle_arg(p)
-    _convention_arg(p)
-    _speed_arg(p)
+def plant_args(p: argparse.ArgumentParser) -> None:
+    vehicle_arg(p)
+    convention_arg(p)
+    speed_arg(p)
     _ipdt_args(p, "IPDT plant instead of a vehicle")
 
 
-def _rule_args(p: argparse.ArgumentParser, required: bool = False) -> None:
+def rule_args(p: argparse.ArgumentParser, required: bool = False) -> None:
     p.add_argument(
         "--rule",
         default=None,
