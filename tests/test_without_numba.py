@@ -43,7 +43,7 @@ COMMANDS = [
         "--t-end",
         "30",
         "--json",
-    ],  # fmt: skip
+    ],
     ["verify", "--rule", "gain-margin", "--gain-margin", "2", "--dt", "0.05", "--json"],
     [
         "robustness",
@@ -56,7 +56,7 @@ COMMANDS = [
         "--margins",
         "5",
         "--json",
-    ],  # fmt: skip
+    ],
 ]
 
 
