@@ -14,8 +14,7 @@ import time
 from collections.abc import Callable
 
 from auvdepth.analysis.frequency import stability_margins
-from auvdepth.design.observer import DisturbanceObserver
-from auvdepth.design.observer_margins import observer_stability_margins
+from auvdepth.design.observer import DisturbanceObserver, observer_stability_margins
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.ipdt import PAPER_IPDT
 from auvdepth.models.linear import build_linear_model

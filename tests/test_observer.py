@@ -22,8 +22,12 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from auvdepth.analysis.frequency import Margins, stability_margins
-from auvdepth.design.observer import DisturbanceObserver, observer_loop_frequency_response
-from auvdepth.design.observer_margins import observer_margin_cost, observer_stability_margins
+from auvdepth.design.observer import (
+    DisturbanceObserver,
+    observer_loop_frequency_response,
+    observer_margin_cost,
+    observer_stability_margins,
+)
 from auvdepth.design.tuning import tune
 from auvdepth.errors import InputError, ModelError
 from auvdepth.models.controller import ControllerGains

@@ -16,16 +16,17 @@ from hypothesis import strategies as st
 
 from auvdepth import ControllerGains, IPDTModel, TransferFunctionModel
 from auvdepth.analysis.frequency import stability_margins
+from auvdepth.design.gain_margin import (
+    feasible_phase_margin_range,
+    gain_margin_family,
+    gain_margin_family_phase_margin,
+)
+from auvdepth.design.rules import RULES, rule_names
 from auvdepth.design.tuning import (
-    RULES,
     ComparisonRow,
     TuningResult,
     compare_rules,
-    feasible_phase_margin_range,
     format_comparison,
-    gain_margin_family,
-    gain_margin_family_phase_margin,
-    rule_names,
     tune,
 )
 from auvdepth.errors import InfeasibleSpecificationError, InputError, ModelError

@@ -1,84 +1,121 @@
-"""Rational loop model L(s) = N(s)/D(s) e^{-d s} of controller times plant (internal).
+"""Rational loop model L(s) = N(s)/D(s) e^{-d s} of controller times plant.
 
-:func:`_rational_loop` multiplies the controller's and the plant's polynomials, removes the
-common factors s and records what that cancelled; :class:`_Loop` evaluates the product with
-its exact delay. Used by :mod:`auvdepth.analysis.frequency` and :mod:`auvdepth.analysis.grid`.
+:func:`rational_loop` multiplies the controller's and the plant's polynomials, removes the
+common factors s and records what that cancelled; :class:`RationalLoop` evaluates the product
+with its exact delay. The margins of such a loop are computed by
+:func:`auvdepth.analysis.frequency.stability_margins`; the polynomial helpers
+:func:`trailing_zeros` and :func:`horner` are shared with it and with the observer loop of
+:mod:`auvdepth.design.observer`.
 """
 
 from __future__ import annotations
 
 import cmath
-import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from auvdepth.errors import ModelError
 from auvdepth.models.ipdt import IPDTModel
 from auvdepth.models.transfer import TransferFunctionModel
 
-_TWO_PI = 2.0 * math.pi
+__all__ = ["RationalLoop", "horner", "rational_loop", "trailing_zeros"]
 
 
-def _roots(p: ArrayLike) -> NDArray[np.complex128]:
-    """Roots of a polynomial, robust to coefficients spanning more than the float range.
+def horner(coefficients: list[float], s: complex) -> complex:
+    """A polynomial at one complex point, by Horner's scheme.
 
-    Leading coefficients below 1e-280 of the largest are treated as zero (their roots lie
-    beyond 1e280 rad/s, outside any analysed band).
+    Parameters
+    ----------
+    coefficients : list of float
+        Coefficients in descending powers of s (a Python list: this scalar path is faster
+        on Python numbers than :func:`numpy.polyval`).
+    s : complex
+        The point, e.g. j w with w [rad/s].
+
+    Returns
+    -------
+    complex
+        p(s).
+
+    Examples
+    --------
+    >>> horner([1.0, 0.0, 1.0], 1j)  # s^2 + 1 at s = j
+    0j
     """
-    p = np.asarray(p, dtype=float)
-    big = float(np.max(np.abs(p))) if p.size else 0.0
-    if big == 0.0 or not math.isfinite(big):
-        return np.array([], dtype=complex)
-    q = p / big
-    nz = np.flatnonzero(np.abs(q) >= 1e-280)
-    q = q[nz[0] :]
-    return np.roots(q).astype(complex) if q.size > 1 else np.array([], dtype=complex)
-
-
-def _horner(coeffs: list[float], s: complex) -> complex:
-    """Polynomial (descending coefficients) at one complex point."""
     v = 0j
-    for c in coeffs:
+    for c in coefficients:
         v = v * s + c
     return v
 
 
-def _trailing_zeros(p: NDArray[np.float64]) -> int:
+def trailing_zeros(p: NDArray[np.float64]) -> int:
+    """Number of trailing zero coefficients of a polynomial: its roots at s = 0.
+
+    Parameters
+    ----------
+    p : ndarray of float
+        Coefficients in descending powers of s.
+
+    Returns
+    -------
+    int
+        The multiplicity of the root at the origin (0 for an identically zero polynomial).
+
+    Examples
+    --------
+    >>> trailing_zeros(np.array([1.0, 3.0, 0.0, 0.0]))  # s^3 + 3 s^2 = s^2 (s + 3)
+    2
+    """
     nz = np.flatnonzero(p)
     return 0 if nz.size == 0 else int(p.size - 1 - nz[-1])
 
 
-def _wrap(x: float) -> float:
-    """Angle wrapped into (-pi, pi]."""
-    y = math.remainder(x, _TWO_PI)
-    return math.pi if y == -math.pi else y
-
-
 @dataclass(frozen=True)
-class _Loop:
-    """L(s) = num(s)/den(s) e^{-delay s}, common factors s removed (internal)."""
+class RationalLoop:
+    """L(s) = num(s)/den(s) e^{-delay s}, the common factors s removed.
+
+    Build it with :func:`rational_loop`.
+
+    Parameters
+    ----------
+    num, den : ndarray of float
+        Numerator and denominator of C(s) P(s) in descending powers of s, their common
+        factors s removed (leading coefficients non-zero; ``num`` is ``[0.0]`` for a zero
+        controller) [-].
+    delay : float
+        The plant's delay d [s].
+    n0 : int
+        Poles at the origin minus zeros at the origin.
+    origin_cancellations : int
+        Pole-zero pairs at s = 0 cancelled between controller and plant (an uncontrolled
+        mode: the loop is not internally stable if > 0).
+    rel_degree : int
+        Relative degree deg(den) - deg(num), >= 0.
+    """
 
     num: NDArray[np.float64]
     den: NDArray[np.float64]
     delay: float
-    n0: int  # poles at the origin minus zeros at the origin
+    n0: int
     origin_cancellations: int
     rel_degree: int
 
     @property
     def high_frequency_gain(self) -> float:
+        """lim_{w -> inf} |L(jw)| [-]."""
         return abs(self.num[0] / self.den[0]) if self.rel_degree == 0 else 0.0
 
     @property
     def neutral(self) -> bool:
+        """True for a biproper delayed loop with a non-zero limit |L(j inf)| (neutral type)."""
         return self.rel_degree == 0 and self.delay > 0.0 and self.high_frequency_gain > 0.0
 
     def low_frequency_coefficient(self) -> float:
         """c0 of L ~ c0 s^{-n0} as s -> 0."""
-        n = self.num[: self.num.size - _trailing_zeros(self.num)]
-        d = self.den[: self.den.size - _trailing_zeros(self.den)]
+        n = self.num[: self.num.size - trailing_zeros(self.num)]
+        d = self.den[: self.den.size - trailing_zeros(self.den)]
         return float(n[-1] / d[-1])
 
     def rational(self, w: NDArray[np.float64]) -> NDArray[np.complex128]:
@@ -89,35 +126,60 @@ class _Loop:
     def r1(self, w: float) -> complex:
         """N(jw)/D(jw) at one frequency (Horner on Python complex numbers: fast)."""
         s = 1j * w
-        return _horner(self.num.tolist(), s) / _horner(self.den.tolist(), s)
+        return horner(self.num.tolist(), s) / horner(self.den.tolist(), s)
 
     def l1(self, w: float) -> complex:
         """L(jw) = N(jw)/D(jw) e^{-jwd} at one frequency."""
         return self.r1(w) * cmath.exp(-1j * w * self.delay)
 
 
-def _rational_loop(
+def rational_loop(
     controller: tuple[NDArray[np.float64], NDArray[np.float64]],
     plant: IPDTModel | TransferFunctionModel,
-) -> _Loop:
-    """The loop of a controller's (numerator, denominator) and a plant (may be improper:
-    then a ModelError says so)."""
+) -> RationalLoop:
+    """The loop C(s) P(s) of a controller's polynomials and a plant with its delay.
+
+    Parameters
+    ----------
+    controller : tuple of ndarray
+        (numerator, denominator) of C(s) in descending powers of s [rad/m], e.g.
+        :meth:`ControllerGains.transfer_function_coefficients
+        <auvdepth.models.controller.ControllerGains.transfer_function_coefficients>`.
+    plant : IPDTModel or TransferFunctionModel
+        The process K e^{-ds}/s or N(s)/D(s) e^{-ds} [m/rad].
+
+    Returns
+    -------
+    RationalLoop
+        The product with the common factors s removed and the cancellations recorded.
+
+    Raises
+    ------
+    ModelError
+        If C(s) P(s) is improper (an ideal derivative on a biproper plant).
+
+    Examples
+    --------
+    >>> loop = rational_loop((np.array([2.0]), np.array([1.0])), IPDTModel(1.5, 0.5))
+    >>> loop.num.tolist(), loop.den.tolist(), loop.delay, loop.n0
+    ([3.0], [1.0, 0.0], 0.5, 1)
+    """
     cn, cd = controller
     if isinstance(plant, IPDTModel):
         pn, pd, delay = np.array([plant.gain]), np.array([1.0, 0.0]), plant.dead_time
     else:
         pn, pd, delay = plant.num, plant.den, plant.input_delay
-    cancel = min(_trailing_zeros(cn), _trailing_zeros(pd)) + min(
-        _trailing_zeros(pn), _trailing_zeros(cd)
+    cancel = min(trailing_zeros(cn), trailing_zeros(pd)) + min(
+        trailing_zeros(pn), trailing_zeros(cd)
     )
     if np.any(pn) and np.any(pd):
-        cancel += min(_trailing_zeros(pn), _trailing_zeros(pd))
+        cancel += min(trailing_zeros(pn), trailing_zeros(pd))
     num = np.polymul(cn, pn)
     den = np.polymul(cd, pd)
     if not np.any(num):
         num = np.array([0.0])
     else:
-        k = min(_trailing_zeros(num), _trailing_zeros(den))
+        k = min(trailing_zeros(num), trailing_zeros(den))
         num, den = num[: num.size - k], den[: den.size - k]
         num = num[np.flatnonzero(num)[0] :]
     den = den[np.flatnonzero(den)[0] :]
@@ -128,5 +190,5 @@ def _rational_loop(
             "biproper plant); filter the derivative (ControllerGains with "
             "derivative_filter_time > 0)"
         )
-    n0 = _trailing_zeros(den) - (_trailing_zeros(num) if np.any(num) else 0)
-    return _Loop(num, den, float(delay), n0, cancel, max(rel, 0))
+    n0 = trailing_zeros(den) - (trailing_zeros(num) if np.any(num) else 0)
+    return RationalLoop(num, den, float(delay), n0, cancel, max(rel, 0))

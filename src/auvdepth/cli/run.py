@@ -66,8 +66,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     observer_info: dict[str, Any] | None = None
     if args.observer is not None:
         from auvdepth.analysis.frequency import stability_margins
-        from auvdepth.design.observer import DisturbanceObserver
-        from auvdepth.design.observer_margins import observer_stability_margins
+        from auvdepth.design.observer import DisturbanceObserver, observer_stability_margins
         from auvdepth.simulation.observer import simulate_with_observer
 
         nominal = ipdt_for_tuning(args)

@@ -3,9 +3,10 @@
 Every PD controller Kp + Kd s (Kp > 0, Kd >= 0) whose loop with K e^{-d s}/s has gain
 margin exactly Am is one member theta in [0, pi/2) of :func:`gain_margin_family`; its
 phase margin :func:`gain_margin_family_phase_margin` does not depend on K or d and
-increases with theta over :func:`feasible_phase_margin_range`. The ``gain-margin`` rule of
-:mod:`auvdepth.design.tuning` (registry in :mod:`auvdepth.design.rules`) picks a member from this
-family.
+increases with theta over :func:`feasible_phase_margin_range`, and
+:func:`gain_margin_family_theta` finds the member that meets a phase margin. The
+``gain-margin`` rule of :mod:`auvdepth.design.tuning` (registry in :mod:`auvdepth.design.rules`)
+picks a member from this family.
 """
 
 from __future__ import annotations
@@ -20,9 +21,11 @@ from auvdepth.models.ipdt import IPDTModel
 from auvdepth.validation import finite
 
 __all__ = [
+    "check_gain_margin",
     "feasible_phase_margin_range",
     "gain_margin_family",
     "gain_margin_family_phase_margin",
+    "gain_margin_family_theta",
 ]
 
 #: theta maximising Kp on the gain-margin family: tan(theta) = 1/(pi/2 + theta) [rad]
@@ -31,7 +34,29 @@ _THETA_MAX_KP: float = brentq(
 )
 
 
-def _check_am(gain_margin: float) -> float:
+def check_gain_margin(gain_margin: float) -> float:
+    """The gain margin Am [-] of a gain-margin design, checked: finite and > 1.
+
+    Parameters
+    ----------
+    gain_margin : float
+        Am [-].
+
+    Returns
+    -------
+    float
+        ``gain_margin`` as a float.
+
+    Raises
+    ------
+    InputError
+        If Am is not finite or Am <= 1 (Am = 1 is marginal stability).
+
+    Examples
+    --------
+    >>> check_gain_margin(2)
+    2.0
+    """
     am = finite("gain_margin", gain_margin)
     if am <= 1.0:
         raise InputError(
@@ -70,7 +95,7 @@ def gain_margin_family(plant: IPDTModel, gain_margin: float, theta: float) -> Co
     >>> round(g.kp, 12), g.kd
     (0.785398163397, 0.0)
     """
-    am = _check_am(gain_margin)
+    am = check_gain_margin(gain_margin)
     th = finite("theta", theta)
     if not 0.0 <= th < math.pi / 2:
         raise InputError(f"theta must be in [0, pi/2) rad, got {th!r}")
@@ -91,7 +116,7 @@ def gain_margin_family_phase_margin(gain_margin: float, theta: float) -> float:
     PM = pi/2 + asin(sin(theta)/Am) - (pi/2 + theta) cos(theta)/sqrt(Am^2 - sin(theta)^2),
     from w_gc = K Kp / sqrt(1 - (K Kd)^2). It increases with theta.
     """
-    am = _check_am(gain_margin)
+    am = check_gain_margin(gain_margin)
     s = math.sin(theta)
     return (
         math.pi / 2
@@ -119,30 +144,49 @@ def feasible_phase_margin_range(gain_margin: float) -> tuple[float, float]:
     >>> [round(math.degrees(x), 9) for x in feasible_phase_margin_range(2.0)]
     [45.0, 120.0]
     """
-    am = _check_am(gain_margin)
+    am = check_gain_margin(gain_margin)
     return math.pi / 2 * (1.0 - 1.0 / am), math.pi / 2 + math.asin(1.0 / am)
 
 
-def _gain_margin_design(
-    plant: IPDTModel, gain_margin: float, phase_margin: float | None
-) -> tuple[ControllerGains, tuple[str, ...]]:
-    """The ``gain-margin`` rule: GM = Am exactly, and the phase margin if one is given.
+def gain_margin_family_theta(gain_margin: float, phase_margin: float | None = None) -> float:
+    """The member theta [rad] of the gain-margin family that meets a phase margin.
 
-    Without a phase margin the member with the largest Kp (theta = ``_THETA_MAX_KP``);
-    with one, the theta that meets it, or :class:`InfeasibleSpecificationError` with the
-    feasible range. Returns the gains and the notes :func:`auvdepth.design.tuning.tune` reports.
+    Parameters
+    ----------
+    gain_margin : float
+        Am > 1 [-].
+    phase_margin : float, optional
+        The phase margin [rad] to meet, within :func:`feasible_phase_margin_range`. Without
+        one: the member with the largest Kp (the smallest steady-state offset under a
+        constant input disturbance), where tan(theta) = 1/(pi/2 + theta).
+
+    Returns
+    -------
+    float
+        theta in [0, pi/2) [rad], for :func:`gain_margin_family`.
+
+    Raises
+    ------
+    InfeasibleSpecificationError
+        A phase margin outside the feasible range (the range is in the message).
+
+    Notes
+    -----
+    :func:`gain_margin_family_phase_margin` increases with theta, so the member is the root
+    of PM(theta) = ``phase_margin`` (``brentq``); theta = 0 (P control) at the lower end of
+    the range.
+
+    Examples
+    --------
+    >>> theta = gain_margin_family_theta(2.0, math.radians(60.0))
+    >>> round(math.degrees(gain_margin_family_phase_margin(2.0, theta)), 9)
+    60.0
+    >>> round(gain_margin_family_theta(2.0), 6)
+    0.457962
     """
     am = gain_margin
     if phase_margin is None:
-        th = _THETA_MAX_KP
-        g = gain_margin_family(plant, am, th)
-        pm = gain_margin_family_phase_margin(am, th)
-        return g, (
-            f"no phase-margin specification: chose the design with the largest Kp on the "
-            f"GM = {am:g} family (smallest steady-state offset under a constant input "
-            f"disturbance), theta = {th:.6f} rad where tan(theta) = 1/(pi/2 + theta); "
-            f"its phase margin is {math.degrees(pm):.4g} deg",
-        )
+        return _THETA_MAX_KP
     lo, hi = feasible_phase_margin_range(am)
     pm = phase_margin
     if not lo <= pm < hi:
@@ -154,22 +198,18 @@ def _gain_margin_design(
     th_top = math.pi / 2 * (1.0 - 1e-12)
     if gain_margin_family_phase_margin(am, 0.0) >= pm:
         # at the lower end (within rounding of the closed form lo): the P controller
-        th = 0.0
-    elif gain_margin_family_phase_margin(am, th_top) < pm:
+        return 0.0
+    if gain_margin_family_phase_margin(am, th_top) < pm:
         raise InfeasibleSpecificationError(
             f"phase margin {math.degrees(pm):.6g} deg is at the supremum of what GM = {am:g} "
             f"allows (Kp -> 0); feasible range is {math.degrees(lo):.6g} <= PM < "
             f"{math.degrees(hi):.6g} deg"
         )
-    else:
-        th = brentq(
-            lambda t: gain_margin_family_phase_margin(am, t) - pm,
-            0.0,
-            th_top,
-            xtol=1e-15,
-            rtol=8.9e-16,
-        )
-    return gain_margin_family(plant, am, th), (
-        f"GM = {am:g} and PM = {math.degrees(pm):.6g} deg met exactly: theta = {th:.9f} rad, "
-        f"phase crossover at (pi/2 + theta)/d",
+    theta: float = brentq(
+        lambda t: gain_margin_family_phase_margin(am, t) - pm,
+        0.0,
+        th_top,
+        xtol=1e-15,
+        rtol=8.9e-16,
     )
+    return theta

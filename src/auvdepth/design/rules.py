@@ -15,16 +15,32 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
-from auvdepth.design.gain_margin import _gain_margin_design
+from auvdepth.design.gain_margin import (
+    gain_margin_family,
+    gain_margin_family_phase_margin,
+    gain_margin_family_theta,
+)
 from auvdepth.errors import InputError
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.ipdt import IPDTModel
 
-__all__ = ["RULES", "TuningRule", "rule_names"]
+__all__ = ["RULES", "TuningRule", "TuningSpecification", "get_rule", "rule_names"]
 
 
 @dataclass(frozen=True)
-class _Spec:
+class TuningSpecification:
+    """What a rule is asked to meet, as :func:`~auvdepth.design.tuning.tune` passes it on.
+
+    Parameters
+    ----------
+    gain_margin : float or None
+        Am [-] (``'paper'``: > 0; ``'gain-margin'``: > 1).
+    phase_margin : float or None
+        Phase margin [rad] (``'gain-margin'``).
+    closed_loop_time_constant : float or None
+        SIMC tau_c [s] (default d).
+    """
+
     gain_margin: float | None
     phase_margin: float | None
     closed_loop_time_constant: float | None
@@ -45,7 +61,9 @@ class TuningRule:
     specifies : str
         What the rule specifies or optimises.
     function : callable
-        ``function(plant, spec) -> (ControllerGains, notes)`` (internal signature).
+        ``function(plant, specification) -> (ControllerGains, notes)``: the gains for an
+        :class:`~auvdepth.models.ipdt.IPDTModel` and a :class:`TuningSpecification`, and the
+        notes (tuple of str) on how they were obtained.
     parameters : tuple of str
         Specification keywords of :func:`~auvdepth.design.tuning.tune` the rule accepts.
     required : tuple of str
@@ -56,9 +74,9 @@ class TuningRule:
     citation: str
     controller_form: str
     specifies: str
-    function: Callable[[IPDTModel, _Spec], tuple[ControllerGains, tuple[str, ...]]] = field(
-        repr=False
-    )
+    function: Callable[
+        [IPDTModel, TuningSpecification], tuple[ControllerGains, tuple[str, ...]]
+    ] = field(repr=False)
     parameters: tuple[str, ...] = ()
     required: tuple[str, ...] = ()
 
@@ -82,7 +100,7 @@ def _need_delay(name: str, plant: IPDTModel) -> float:
     return plant.dead_time
 
 
-def _paper(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, ...]]:
+def _paper(plant: IPDTModel, spec: TuningSpecification) -> tuple[ControllerGains, tuple[str, ...]]:
     assert spec.gain_margin is not None
     k, d, am = plant.gain, plant.dead_time, spec.gain_margin
     kd = d / k  # eq. (20)
@@ -94,12 +112,29 @@ def _paper(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, .
     )
 
 
-def _gain_margin_rule(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, ...]]:
+def _gain_margin_rule(
+    plant: IPDTModel, spec: TuningSpecification
+) -> tuple[ControllerGains, tuple[str, ...]]:
+    """GM = Am exactly, and the phase margin if one is given, else the largest Kp."""
     assert spec.gain_margin is not None
-    return _gain_margin_design(plant, spec.gain_margin, spec.phase_margin)
+    am, pm = spec.gain_margin, spec.phase_margin
+    th = gain_margin_family_theta(am, pm)
+    gains = gain_margin_family(plant, am, th)
+    if pm is None:
+        pm_th = gain_margin_family_phase_margin(am, th)
+        return gains, (
+            f"no phase-margin specification: chose the design with the largest Kp on the "
+            f"GM = {am:g} family (smallest steady-state offset under a constant input "
+            f"disturbance), theta = {th:.6f} rad where tan(theta) = 1/(pi/2 + theta); "
+            f"its phase margin is {math.degrees(pm_th):.4g} deg",
+        )
+    return gains, (
+        f"GM = {am:g} and PM = {math.degrees(pm):.6g} deg met exactly: theta = {th:.9f} rad, "
+        f"phase crossover at (pi/2 + theta)/d",
+    )
 
 
-def _simc_tc(name: str, plant: IPDTModel, spec: _Spec) -> float:
+def _simc_tc(name: str, plant: IPDTModel, spec: TuningSpecification) -> float:
     tc = (
         plant.dead_time
         if spec.closed_loop_time_constant is None
@@ -110,7 +145,9 @@ def _simc_tc(name: str, plant: IPDTModel, spec: _Spec) -> float:
     return tc
 
 
-def _simc_p(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, ...]]:
+def _simc_p(
+    plant: IPDTModel, spec: TuningSpecification
+) -> tuple[ControllerGains, tuple[str, ...]]:
     tc = _simc_tc("simc-p", plant, spec)
     kc = 1.0 / (plant.gain * (tc + plant.dead_time))
     return ControllerGains(kp=kc), (
@@ -120,7 +157,9 @@ def _simc_p(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, 
     )
 
 
-def _simc_pi(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, ...]]:
+def _simc_pi(
+    plant: IPDTModel, spec: TuningSpecification
+) -> tuple[ControllerGains, tuple[str, ...]]:
     tc = _simc_tc("simc-pi", plant, spec)
     kc = 1.0 / (plant.gain * (tc + plant.dead_time))
     ti = 4.0 * (tc + plant.dead_time)
@@ -131,13 +170,15 @@ def _simc_pi(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str,
     )
 
 
-def _zn_pi(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, ...]]:
+def _zn_pi(plant: IPDTModel, spec: TuningSpecification) -> tuple[ControllerGains, tuple[str, ...]]:
     d = _need_delay("zn-pi", plant)
     kc, ti = 0.9 / (plant.gain * d), d / 0.3
     return ControllerGains(kp=kc, ki=kc / ti), (f"Kc = 0.9/(K d) = {kc:.6g}, Ti = d/0.3",)
 
 
-def _zn_pid(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, ...]]:
+def _zn_pid(
+    plant: IPDTModel, spec: TuningSpecification
+) -> tuple[ControllerGains, tuple[str, ...]]:
     d = _need_delay("zn-pid", plant)
     kc, ti, td = 1.2 / (plant.gain * d), 2.0 * d, 0.5 * d
     return ControllerGains(kp=kc, ki=kc / ti, kd=kc * td), (
@@ -145,7 +186,9 @@ def _zn_pid(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, 
     )
 
 
-def _tyreus_luyben_pi(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, ...]]:
+def _tyreus_luyben_pi(
+    plant: IPDTModel, spec: TuningSpecification
+) -> tuple[ControllerGains, tuple[str, ...]]:
     d = _need_delay("tyreus-luyben-pi", plant)
     ku, pu = math.pi / (2.0 * plant.gain * d), 4.0 * d
     kc, ti = ku / 3.2, 2.2 * pu
@@ -154,7 +197,9 @@ def _tyreus_luyben_pi(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, t
     )
 
 
-def _amigo_pi(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, ...]]:
+def _amigo_pi(
+    plant: IPDTModel, spec: TuningSpecification
+) -> tuple[ControllerGains, tuple[str, ...]]:
     d = _need_delay("amigo-pi", plant)
     kc, ti = 0.35 / (plant.gain * d), 13.35 * d
     return ControllerGains(kp=kc, ki=kc / ti), (
@@ -164,7 +209,9 @@ def _amigo_pi(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str
     )
 
 
-def _amigo_pid(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, ...]]:
+def _amigo_pid(
+    plant: IPDTModel, spec: TuningSpecification
+) -> tuple[ControllerGains, tuple[str, ...]]:
     d = _need_delay("amigo-pid", plant)
     kc, ti, td = 0.45 / (plant.gain * d), 8.0 * d, 0.5 * d
     return ControllerGains(kp=kc, ki=kc / ti, kd=kc * td), (
@@ -174,7 +221,9 @@ def _amigo_pid(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[st
     )
 
 
-def _visioli_pd(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, ...]]:
+def _visioli_pd(
+    plant: IPDTModel, spec: TuningSpecification
+) -> tuple[ControllerGains, tuple[str, ...]]:
     d = _need_delay("visioli-pd", plant)
     kc, td = 1.03 / (plant.gain * d), 0.49 * d
     return ControllerGains(kp=kc, kd=kc * td), (
@@ -183,7 +232,9 @@ def _visioli_pd(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[s
     )
 
 
-def _visioli_pid(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, ...]]:
+def _visioli_pid(
+    plant: IPDTModel, spec: TuningSpecification
+) -> tuple[ControllerGains, tuple[str, ...]]:
     d = _need_delay("visioli-pid", plant)
     kc, ti, td = 1.37 / (plant.gain * d), 1.49 * d, 0.59 * d
     return ControllerGains(kp=kc, ki=kc / ti, kd=kc * td), (
@@ -191,14 +242,18 @@ def _visioli_pid(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[
     )
 
 
-def _huba_p(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, ...]]:
+def _huba_p(
+    plant: IPDTModel, spec: TuningSpecification
+) -> tuple[ControllerGains, tuple[str, ...]]:
     d = _need_delay("huba-p", plant)
     return ControllerGains(kp=1.0 / (math.e * plant.gain * d)), (
         "double real dominant root s0 = -1/d of s e^{sd} + K Kp: K Kp d = 1/e",
     )
 
 
-def _huba_pd(plant: IPDTModel, spec: _Spec) -> tuple[ControllerGains, tuple[str, ...]]:
+def _huba_pd(
+    plant: IPDTModel, spec: TuningSpecification
+) -> tuple[ControllerGains, tuple[str, ...]]:
     d = _need_delay("huba-pd", plant)
     e2 = math.exp(-2.0)
     return ControllerGains(kp=4.0 * e2 / (plant.gain * d), kd=e2 / plant.gain), (
@@ -355,7 +410,28 @@ def rule_names() -> tuple[str, ...]:
     return tuple(RULES)
 
 
-def _get_rule(rule: str) -> TuningRule:
+def get_rule(rule: str) -> TuningRule:
+    """The registered rule of a name.
+
+    Parameters
+    ----------
+    rule : str
+        A name from :func:`rule_names`.
+
+    Returns
+    -------
+    TuningRule
+
+    Raises
+    ------
+    InputError
+        For an unknown name (the message lists the available ones).
+
+    Examples
+    --------
+    >>> get_rule("simc-pi").controller_form[:2]
+    'PI'
+    """
     try:
         return RULES[rule]
     except (KeyError, TypeError):

@@ -12,8 +12,9 @@ The paper's rule (Kadam & Tiwari eqs. (20)-(21)) sets K*Kd = d numerically, so t
 margin of the neutral PD loop stays below 1/(K*Kd) = 1/d whatever Am is requested; the
 ``gain-margin`` rule meets GM = Am exactly (and a phase margin too, within its range).
 
-The registry and the rules' formulas live in :mod:`auvdepth.design.rules`, the exact gain-margin
-family in :mod:`auvdepth.design.gain_margin`; both are re-exported here.
+The registry (:data:`~auvdepth.design.rules.RULES`, :func:`~auvdepth.design.rules.rule_names`)
+and the rules' formulas live in :mod:`auvdepth.design.rules`, the exact gain-margin family in
+:mod:`auvdepth.design.gain_margin`.
 """
 
 from __future__ import annotations
@@ -25,58 +26,19 @@ from types import MappingProxyType
 from typing import Any
 
 from auvdepth.analysis.frequency import Margins, stability_margins
-from auvdepth.design.gain_margin import (  # noqa: F401  (re-exported: importable from here as before)
-    _THETA_MAX_KP,
-    _check_am,
-    feasible_phase_margin_range,
-    gain_margin_family,
-    gain_margin_family_phase_margin,
-)
-from auvdepth.design.rules import (  # noqa: F401  (re-exported: importable from here as before)
-    _ALL_RULES,
-    _AMIGO,
-    _HUBA,
-    _SIMC,
-    _VISIOLI,
-    _ZN,
-    RULES,
-    TuningRule,
-    _amigo_pi,
-    _amigo_pid,
-    _gain_margin_rule,
-    _get_rule,
-    _huba_p,
-    _huba_pd,
-    _need_delay,
-    _paper,
-    _simc_p,
-    _simc_pi,
-    _simc_tc,
-    _Spec,
-    _tyreus_luyben_pi,
-    _visioli_pd,
-    _visioli_pid,
-    _zn_pi,
-    _zn_pid,
-    rule_names,
-)
-from auvdepth.errors import InfeasibleSpecificationError, InputError, ModelError  # noqa: F401
+from auvdepth.design.gain_margin import check_gain_margin
+from auvdepth.design.rules import RULES, TuningRule, TuningSpecification, get_rule, rule_names
+from auvdepth.errors import InputError, ModelError
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.ipdt import IPDTModel
 from auvdepth.models.transfer import TransferFunctionModel
 from auvdepth.validation import finite, non_negative
 
 __all__ = [
-    "RULES",
     "ComparisonRow",
     "TuningResult",
-    "TuningRule",
     "compare_rules",
-    "feasible_phase_margin_range",
     "format_comparison",
-    "gain_margin_family",
-    "gain_margin_family_phase_margin",
-    "rule_names",
     "tune",
 ]
 
@@ -127,7 +89,9 @@ class TuningResult:
         }
 
 
-def _warnings(rule: TuningRule, spec: _Spec, plant: IPDTModel, m: Margins) -> tuple[str, ...]:
+def _warnings(
+    rule: TuningRule, spec: TuningSpecification, plant: IPDTModel, m: Margins
+) -> tuple[str, ...]:
     out: list[str] = []
     if rule.name == "paper" and spec.gain_margin is not None:
         am, gm = spec.gain_margin, m.gain_margin
@@ -158,7 +122,7 @@ def tune(
     Parameters
     ----------
     rule : str
-        A name from :func:`rule_names`.
+        A name from :func:`~auvdepth.design.rules.rule_names`.
     plant : IPDTModel
         The IPDT process K e^{-ds}/s (K [m/(s rad)], d [s]).
     gain_margin : float, optional
@@ -193,7 +157,7 @@ def tune(
     >>> r.warnings[0][:40]
     'requested Am = 2 but achieved GM = 1.988'
     """
-    r = _get_rule(rule)
+    r = get_rule(rule)
     if not isinstance(plant, IPDTModel):
         raise ModelError(
             f"tuning rules need an IPDTModel, got {type(plant).__name__}; identify an IPDT "
@@ -216,7 +180,7 @@ def tune(
     if gain_margin is not None:
         gain_margin = finite("gain_margin", gain_margin)
         if rule == "gain-margin":
-            _check_am(gain_margin)
+            check_gain_margin(gain_margin)
         elif gain_margin <= 0.0:
             raise InputError(f"gain margin Am must be > 0, got {gain_margin:g}")
     if phase_margin is not None:
@@ -229,7 +193,7 @@ def tune(
         closed_loop_time_constant = non_negative(
             "closed_loop_time_constant", closed_loop_time_constant
         )
-    spec = _Spec(gain_margin, phase_margin, closed_loop_time_constant)
+    spec = TuningSpecification(gain_margin, phase_margin, closed_loop_time_constant)
     gains, notes = r.function(plant, spec)
     achieved = stability_margins(gains, plant)
     return TuningResult(
@@ -319,7 +283,7 @@ def compare_rules(
     >>> rows[1].rule, round(rows[1].ipdt.gain_margin, 9)
     ('gain-margin', 2.0)
     """
-    names = rule_names() if rules is None else tuple(_get_rule(n).name for n in rules)
+    names = rule_names() if rules is None else tuple(get_rule(n).name for n in rules)
     out = []
     for name in names:
         kw = {"gain_margin": gain_margin} if "gain_margin" in RULES[name].parameters else {}

@@ -16,8 +16,12 @@ from typing import Any, Literal
 import numpy as np
 
 from auvdepth.analysis.frequency import Margins, stability_margins
-from auvdepth.design.observer import DisturbanceObserver, _check_gains, _frequency_plant
-from auvdepth.design.observer_margins import observer_stability_margins
+from auvdepth.design.observer import (
+    DisturbanceObserver,
+    as_analysis_plant,
+    check_gains,
+    observer_stability_margins,
+)
 from auvdepth.errors import InputError
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.ipdt import IPDTModel
@@ -287,8 +291,8 @@ def compare_load_rejection(
     if gains_pid is None:
         gains_pid = tune("amigo-pid", ipdt).gains
         notes.append("PID: AMIGO rule (Astrom & Hagglund 2006) for the IPDT model")
-    _check_gains(gains_pd)
-    _check_gains(gains_pid)
+    check_gains(gains_pd)
+    check_gains(gains_pid)
     plants: list[tuple[str, Any]] = [("ipdt", ipdt)]
     if vehicle_model is not None:
         if not isinstance(vehicle_model, (LinearModel, TransferFunctionModel)):
@@ -311,7 +315,7 @@ def compare_load_rejection(
     for controller in CONTROLLERS:
         gains = gains_pid if controller == "PID" else gains_pd
         for name, plant in plants:
-            fplant = _frequency_plant(plant)
+            fplant = as_analysis_plant(plant)
             if controller == "PD+observer":
                 res = simulate_with_observer(plant, gains, observer, **settings)
                 margins = observer_stability_margins(gains, observer, fplant)
