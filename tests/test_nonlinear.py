@@ -260,7 +260,8 @@ def test_saturated_pid_with_delay_matches_linear_simulator():
         "actuator_time_constant": 0.5,
         "extra_delay": 0.06,
     }
-    nl = simulate_nonlinear(vehicle, gains, convention="nondimensional", **kw)
+    # the linear simulator's default servo model (the dsrv preset's own is 'state')
+    nl = simulate_nonlinear(vehicle, gains, convention="nondimensional", limit_on="command", **kw)
     ls = simulate(lin, gains, anti_windup="conditional", **kw)
     assert nl.metrics.time_in_saturation > 1.0  # the limits really act
     assert nl.metrics.time_rate_limited > 1.0
@@ -283,6 +284,7 @@ def test_saturation_rate_limit_and_lag_respected():
         saturation=sat,
         rate_limit=rate,
         actuator_time_constant=tau,
+        limit_on="command",  # the law checked below (the preset's own is 'state')
     )
     a, u = res.stern_plane, res.stern_plane_command
     assert np.max(np.abs(a)) <= sat * (1.0 + 1e-12)
@@ -302,7 +304,7 @@ def test_saturation_rate_limit_and_lag_respected():
     # the vehicle's defaults are used when not given
     default = simulate_nonlinear("dsrv", PD, reference=20.0, t_end=10.0, dt=dt)
     assert default.saturation == pytest.approx(math.radians(30.0))
-    assert default.actuator_time_constant == 1.0
+    assert default.actuator_time_constant == 1.0 and default.rate_limit is None
     none = simulate_nonlinear("dsrv", PD, reference=20.0, t_end=10.0, dt=dt, saturation=math.inf)
     assert none.saturation is None and none.metrics.time_in_saturation is None
 
@@ -356,7 +358,14 @@ def test_manoeuvre_metrics_reproduce_the_runs_own():
     series gives its own metrics exactly, saturation and rate-limit times included."""
     kw = {"saturation": math.radians(15.0), "rate_limit": math.radians(5.0)}
     res = simulate_nonlinear(
-        "dsrv", PD, reference=20.0, t_end=60.0, dt=0.02, actuator_time_constant=0.5, **kw
+        "dsrv",
+        PD,
+        reference=20.0,
+        t_end=60.0,
+        dt=0.02,
+        actuator_time_constant=0.5,
+        limit_on="command",  # manoeuvre_metrics measures the rate limit of this model
+        **kw,
     )
     series = [
         getattr(res, name)
@@ -608,8 +617,7 @@ def test_numba_linear_restoring_form_equals_python():
         restoring="linear",
         crossflow=None,
         terms=("M_theta theta",),
-        stern_plane_limit=base.stern_plane_limit,
-        actuator_time_constant=base.actuator_time_constant,
+        servo=base.servo,
     )
     kw = {"t_end": 50.0, "dt": 0.02, "extra_delay": 0.2, "rate_limit": 0.05}
     _assert_same_run(

@@ -117,6 +117,46 @@ def test_dsrv_equals_mss_dsrv_m_and_the_paper_table(paper_vehicle):
         np.testing.assert_array_equal(a.A, b.A)
 
 
+# Where each preset's travel limit acts, from its source (the [provenance] notes say why):
+# DSRV.py clips the actuator state every step; SIMnpsauv.m clips the command before
+# npsauv.m's lag; the paper and Prestero model no lag (the two models coincide).
+SERVO_LIMIT_ON = {
+    "dsrv": "state",
+    "nps-auv-ii": "command",
+    "kadam-tiwari": "command",
+    "remus-100": "command",
+}
+
+
+@pytest.mark.parametrize("name", sorted(SERVO_LIMIT_ON))
+def test_every_preset_states_its_servo_model_and_why(name):
+    vehicle = load_vehicle(name)
+    text = (resources.files("auvdepth.models") / "presets" / f"{name}.toml").read_text()
+    assert re.search(r"^actuator_limit_on = ", text, re.MULTILINE)  # explicit, not the default
+    servo = vehicle.servo
+    assert servo.limit_on == vehicle.actuator_limit_on == SERVO_LIMIT_ON[name]
+    assert servo.travel_limit == vehicle.stern_plane_limit and servo.rate_limit is None
+    assert servo.time_constant == vehicle.actuator_time_constant
+    notes = [n for n in vehicle.provenance["notes"] if n.startswith("Stern-plane servo, ")]
+    assert len(notes) == 1 and f"actuator_limit_on = {servo.limit_on}:" in notes[0]
+    if servo.time_constant == 0.0:
+        assert "the two servo models are the same" in notes[0]
+
+
+def test_dsrv_servo_is_dsrv_py():
+    """PythonVehicleSimulator DSRV.py: T_delta = 1.0 s, the state clipped every step."""
+    servo = load_vehicle("dsrv").servo
+    assert (servo.time_constant, servo.limit_on) == (1.0, "state")
+    assert servo.to_dict() == {
+        "travel_limit": math.radians(30.0),
+        "travel_limit_deg": 30.0,
+        "rate_limit": None,
+        "rate_limit_deg_s": None,
+        "time_constant": 1.0,
+        "limit_on": "state",
+    }
+
+
 def test_nps_auv_ii_values_from_npsauv_m():
     nps = load_vehicle("nps-auv-ii")
     for key, value in NPSAUV_M.items():

@@ -106,6 +106,38 @@ def test_bad_files(tmp_path, mutate, message):
     assert "\n" not in str(info.value)
 
 
+def test_servo_limit_on_key():
+    """``[vehicle] actuator_limit_on``: absent keeps the 'command' model (user files written
+    before the key stay valid and simulate as before), 'state' is read, anything else is one
+    line naming the key and the choices."""
+    text = PRESET.read_text()
+    bare = _without(text, "actuator_limit_on")
+    assert "actuator_limit_on" not in bare.split("[provenance]")[0]
+    v = parse_vehicle(bare)
+    assert v.actuator_limit_on == "command" and v.servo.limit_on == "command"
+    assert v.servo.travel_limit == v.stern_plane_limit
+    assert v.servo.time_constant == v.actuator_time_constant and v.servo.rate_limit is None
+    state = parse_vehicle(
+        bare.replace(
+            "default_convention =", 'actuator_limit_on = "state"\ndefault_convention =', 1
+        )
+    )
+    assert state.servo.limit_on == "state"
+    assert state.to_dict()["servo"] == state.servo.to_dict()
+    for value, shown in (('"clip"', "'clip'"), ("1", "1"), ('"State"', "'State'")):
+        bad = bare.replace(
+            "default_convention =", f"actuator_limit_on = {value}\ndefault_convention =", 1
+        )
+        with pytest.raises(VehicleFileError) as info:
+            parse_vehicle(bad, source="bad.toml")
+        message = str(info.value)
+        assert message.startswith("bad.toml: vehicle.actuator_limit_on: ") and "\n" not in message
+        assert f"must be one of command, state, got {shown}" in message
+    misspelt = bare.replace("default_convention =", 'limit_on = "state"\ndefault_convention =', 1)
+    with pytest.raises(VehicleFileError, match="did you mean 'actuator_limit_on'"):
+        parse_vehicle(misspelt)
+
+
 def test_toml_error_names_line(tmp_path):
     f = tmp_path / "broken.toml"
     f.write_text(PRESET.read_text().replace("length = 5.0", "length = = 5.0"))

@@ -52,6 +52,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from auvdepth.errors import InputError, ModelError, VehicleFileError
 from auvdepth.jit import jitable
+from auvdepth.models.actuator import SternPlaneServo
 from auvdepth.models.linear import STATE_NAMES, build_linear_model, mass_matrix
 from auvdepth.models.vehicle import Vehicle, load_vehicle, nonlinear_term
 
@@ -150,10 +151,10 @@ class NonlinearModel:
         a [m]; None without cross-flow drag.
     terms : tuple of str
         Human-readable list of the nonlinear terms included.
-    stern_plane_limit : float
-        The vehicle's stern-plane travel limit [rad].
-    actuator_time_constant : float
-        The vehicle's actuator lag [s].
+    servo : SternPlaneServo
+        The vehicle's stern-plane servo (travel limit [rad], rate limit [rad/s], lag [s],
+        where the limit acts): the defaults of
+        :func:`auvdepth.simulation.nonlinear.simulate_nonlinear`.
     """
 
     vehicle: str
@@ -165,8 +166,7 @@ class NonlinearModel:
     restoring: str
     crossflow: tuple[float, float] | None
     terms: tuple[str, ...]
-    stern_plane_limit: float
-    actuator_time_constant: float
+    servo: SternPlaneServo
     coefficients: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -184,7 +184,20 @@ class NonlinearModel:
         )
         if self.restoring != "sin" and (extras or self.crossflow is not None):
             raise ModelError("the 'fossen' model has no [nonlinear] terms")
+        if not isinstance(self.servo, SternPlaneServo):
+            raise ModelError(f"servo must be a SternPlaneServo, got {type(self.servo).__name__}")
         object.__setattr__(self, "coefficients", rhs_coefficients(self))
+
+    @property
+    def stern_plane_limit(self) -> float:
+        """The servo's travel limit [rad] (``math.inf`` for none)."""
+        limit = self.servo.travel_limit
+        return math.inf if limit is None else limit
+
+    @property
+    def actuator_time_constant(self) -> float:
+        """The servo's lag [s] (0 for none)."""
+        return self.servo.time_constant
 
     def rhs(self, w: float, q: float, th: float, d: float) -> tuple[float, float, float, float]:
         """(w', q', theta', z') at heave velocity w [m/s], pitch rate q [rad/s], pitch th
@@ -222,6 +235,7 @@ class NonlinearModel:
             "restoring": self.restoring,
             "crossflow": None if self.crossflow is None else list(self.crossflow),
             "terms": list(self.terms),
+            "servo": self.servo.to_dict(),
         }
 
 
@@ -471,8 +485,7 @@ def build_nonlinear_model(
         restoring=restoring,
         crossflow=crossflow,
         terms=tuple(terms),
-        stern_plane_limit=veh.stern_plane_limit,
-        actuator_time_constant=veh.actuator_time_constant,
+        servo=veh.servo,
     )
 
 

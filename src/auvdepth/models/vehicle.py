@@ -5,7 +5,12 @@ A vehicle file is TOML with these tables (see ``presets/kadam-tiwari.toml``):
 ``[vehicle]``
     ``name``, ``title``, ``length`` [m], ``speed`` (nominal u0) [m/s],
     ``stern_plane_limit_deg`` [deg], ``actuator_time_constant`` [s] (optional, default 0),
-    ``default_convention`` (optional; see :mod:`auvdepth.models.linear`).
+    ``actuator_limit_on`` (optional, ``"command"`` or ``"state"``, default
+    ``"command"``: where the travel limit acts, on the command before the lag or on the
+    lag's state; see :mod:`auvdepth.models.actuator`; the presets say in their
+    ``[provenance] notes`` which their source uses and why), ``default_convention``
+    (optional; see :mod:`auvdepth.models.linear`). The three stern-plane keys are the
+    vehicle's servo, :attr:`Vehicle.servo`.
 ``[provenance]``
     ``citation``, ``table``, ``origin``, ``normalisation``, ``sign_convention``, ``notes``.
 ``[coefficients]``
@@ -45,7 +50,8 @@ digits), the allowed range and the fix.
   rows of numbers of equal length, or a table of numbers and strings; ``eq14_A`` must be
   4x4 and ``eq14_B`` of length 4, given together (Kadam & Tiwari's eq. (14)).
 * Strings where strings belong; ``name``, ``title``, ``unit`` and ``default_convention``
-  one line of printable text (``name`` at most 100 characters, ``title`` 500).
+  one line of printable text (``name`` at most 100 characters, ``title`` 500);
+  ``normalisation``, ``actuator_limit_on`` and ``speed_scaling`` one of their values.
 * Numbers finite and within these bounds (generous physical limits, which also keep every
   intermediate of the models finite):
 
@@ -81,6 +87,7 @@ from pathlib import Path
 from typing import Any
 
 from auvdepth.errors import VehicleFileError
+from auvdepth.models.actuator import LIMIT_ON, LimitOn, SternPlaneServo
 from auvdepth.validation import file_kind, kind_of, shorten
 
 if sys.version_info >= (3, 11):
@@ -160,6 +167,7 @@ _VEHICLE_KEYS = (
     "speed",
     "stern_plane_limit_deg",
     "actuator_time_constant",
+    "actuator_limit_on",
     "default_convention",
     "normalisation",
 )
@@ -243,6 +251,9 @@ class Vehicle:
         Extra coefficients for nonlinear models.
     source_file : str
         Path of the file the vehicle was read from.
+    actuator_limit_on : {'command', 'state'}
+        Where the travel limit acts: on the command before the lag, or on the lag's state
+        (:mod:`auvdepth.models.actuator`).
     """
 
     name: str
@@ -258,6 +269,24 @@ class Vehicle:
     printed: Mapping[str, Any] = field(default_factory=dict)
     nonlinear: Mapping[str, Any] = field(default_factory=dict)
     source_file: str = ""
+    actuator_limit_on: LimitOn = "command"
+
+    @property
+    def servo(self) -> SternPlaneServo:
+        """The stern-plane servo: travel limit [rad], no rate limit (the format has no key
+        for one), lag [s] and where the limit acts.
+
+        Examples
+        --------
+        >>> load_vehicle("dsrv").servo.limit_on  # DSRV.py clips the actuator state
+        'state'
+        """
+        return SternPlaneServo(
+            travel_limit=self.stern_plane_limit,
+            rate_limit=None,
+            time_constant=self.actuator_time_constant,
+            limit_on=self.actuator_limit_on,
+        )
 
     def value(self, name: str, speed: float | None = None) -> float:
         """Value of coefficient ``name`` at ``speed`` [m/s] (default: nominal speed)."""
@@ -292,6 +321,7 @@ class Vehicle:
             }
             for k, c in self.coefficients.items()
         }
+        d["servo"] = self.servo.to_dict()
         d["provenance"] = dict(self.provenance)
         return d
 
@@ -616,6 +646,7 @@ def parse_vehicle(text: str, source: str = "<string>") -> Vehicle:
         printed=printed,
         nonlinear=nonlinear,
         source_file=source,
+        actuator_limit_on=veh["actuator_limit_on"],
     )
 
 
@@ -693,6 +724,12 @@ def _check_vehicle_table(doc: _Document, veh: Mapping[str, Any]) -> dict[str, An
         (0.0, _MAX_ACTUATOR_TIME_CONSTANT),
         "s",
         "give the first-order stern-plane lag in seconds (0 for none)",
+    )
+    out["actuator_limit_on"] = doc.choice(
+        veh.get("actuator_limit_on", "command"),
+        "vehicle.actuator_limit_on",
+        "actuator_limit_on",
+        tuple(LIMIT_ON),
     )
     out["default_convention"] = doc.text(
         veh.get("default_convention", "nondimensional"),

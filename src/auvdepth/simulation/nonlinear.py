@@ -8,7 +8,9 @@ anti-windup, stern-plane travel limit, rate limit and first-order lag, input del
 length, load disturbance, pre-filtered command sequence), with the vehicle integrated over
 each sample by classical fourth-order Runge-Kutta (``method='rk4'``, split at the switching
 instant of a fractional delay), or by ``scipy.integrate.solve_ivp`` (DOP853) as a reference
-(``method='solve_ivp'``).
+(``method='solve_ivp'``). The stern-plane servo is by default the vehicle's
+(:class:`auvdepth.models.actuator.SternPlaneServo`): its limits, its lag and where the
+limit acts, on the command or on the lag's state.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from auvdepth.errors import InputError, ModelError
+from auvdepth.models.actuator import LIMIT_ON
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.nonlinear import NonlinearModel, build_nonlinear_model
 from auvdepth.models.trim import find_trim
@@ -77,7 +80,7 @@ def simulate_nonlinear(
     saturation: float | None = None,
     rate_limit: float | None = None,
     actuator_time_constant: float | None = None,
-    limit_on: Literal["command", "state"] = "command",
+    limit_on: Literal["command", "state"] | None = None,
     derivative_on: Literal["measurement", "error"] = "measurement",
     disturbance: LoadDisturbance | None = None,
     prefilter_time: float | None = None,
@@ -115,14 +118,17 @@ def simulate_nonlinear(
         Input delay [s], >= 0; any value (a fractional number of samples splits the RK4
         step at the instant the delayed input switches).
     saturation : float, optional
-        Stern-plane travel limit [rad], > 0 (default: the vehicle's; ``math.inf``: none).
+        Stern-plane travel limit [rad], > 0 (default: the servo's; ``math.inf``: none).
     rate_limit : float, optional
-        Stern-plane rate limit [rad/s], > 0; None for none.
+        Stern-plane rate limit [rad/s], > 0 (default: the servo's, none for every vehicle
+        file; ``math.inf``: none).
     actuator_time_constant : float, optional
-        First-order lag [s], >= 0 (default: the vehicle's).
-    limit_on : {'command', 'state'}
-        Where the travel and rate limits act: on the command before the lag (default) or on
-        the lag's state (MSS DSRV.py, remus100.py).
+        First-order lag [s], >= 0 (default: the servo's).
+    limit_on : {'command', 'state'}, optional
+        Where the travel and rate limits act: on the command before the lag, or on the
+        lag's state (PythonVehicleSimulator DSRV.py, remus100.py); default: the servo's
+        (the vehicle file's ``actuator_limit_on``, see
+        :mod:`auvdepth.models.actuator`; ``'state'`` for the ``dsrv`` preset).
     derivative_on : {'measurement', 'error'}
         Derivative of -z (default; no kick on command steps) or of the error.
     disturbance : LoadDisturbance, optional
@@ -169,7 +175,9 @@ def simulate_nonlinear(
         D_k = alpha D_{k-1} + kd (1 - alpha)(s_k - s_{k-1}) / dt,   alpha = e^{-dt/Tf},
         u_k = kp e_k + I_k + D_k,
         w_k = u_k clipped to [max(-sat, a_{k-1} - R dt/beta), min(sat, a_{k-1} + R dt/beta)],
-        a_k = a_{k-1} + beta (w_k - a_{k-1}),   beta = 1 - e^{-dt/Ta},
+        a_k = a_{k-1} + beta (w_k - a_{k-1}),   beta = 1 - e^{-dt/Ta}     (limit_on='command'),
+        a_k = a_{k-1} + beta (u_k - a_{k-1}) clipped to
+              [max(-sat, a_{k-1} - R dt), min(sat, a_{k-1} + R dt)]     (limit_on='state'),
         I_{k+1} = I_k + ki dt e_k unless w_k != u_k and the increment pushes u further out
         (the default conditional integration).
 
@@ -206,15 +214,24 @@ def simulate_nonlinear(
         raise InputError(f"unknown method {method!r}; choose one of: {', '.join(METHODS)}")
     if backend == "numba" and method != "rk4":
         raise InputError("backend 'numba' runs method 'rk4' only; use backend='python'")
+    servo = model.servo
     if saturation is None:
-        sat: float | None = model.stern_plane_limit
+        sat: float | None = servo.travel_limit
     elif isinstance(saturation, (int, float)) and saturation == math.inf:
         sat = None  # no travel limit
     else:
         sat = positive("saturation", saturation, "give the travel limit in rad, math.inf for none")
-    tau = (
-        model.actuator_time_constant if actuator_time_constant is None else actuator_time_constant
-    )
+    if rate_limit is None:
+        rate_limit = servo.rate_limit
+    elif isinstance(rate_limit, (int, float)) and rate_limit == math.inf:
+        rate_limit = None  # no rate limit
+    tau = servo.time_constant if actuator_time_constant is None else actuator_time_constant
+    if limit_on is None:
+        limit_on = servo.limit_on
+    elif limit_on not in LIMIT_ON:
+        raise InputError(
+            f"limit_on must be 'command' or 'state' (or None for the vehicle's), got {limit_on!r}"
+        )
     setup = setup_run(
         gains,
         t_end=t_end,
