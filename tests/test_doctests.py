@@ -1,4 +1,4 @@
-"""Run the docstring examples of the installed package."""
+"""Run the docstring examples of every module of the installed package, subpackages too."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import auvdepth
 
 MODULES = sorted(
     m.name
-    for m in pkgutil.iter_modules(auvdepth.__path__, "auvdepth.")
+    for m in pkgutil.walk_packages(auvdepth.__path__, "auvdepth.")
     if m.name != "auvdepth.__main__"
 )
 
@@ -22,3 +22,8 @@ def test_doctests(name):
     module = importlib.import_module(name)
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert result.failed == 0
+
+
+def test_every_subpackage_module_is_collected():
+    assert "auvdepth.simulation.loop" in MODULES and "auvdepth.models.vehicle" in MODULES
+    assert len(MODULES) > 40
