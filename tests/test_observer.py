@@ -311,10 +311,11 @@ def test_a_plant_delay_equal_to_the_delay_margin_is_marginal():
 )
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 def test_observer_lowers_gain_and_phase_margins(gain, dead_time, k_kd, k_kp_d, lam_over_d):
-    """Property over stable PD loops on K e^{-ds}/s: adding the observer never raises the
-    gain margin and always lowers the phase margin. (Not the delay margin in general: near
-    the neutral limit, K Kd = 0.78, lambda = 4 d, the crossover moves down enough that
-    PM/w_gc grows by 0.6 %.)"""
+    """Property over stable PD loops on K e^{-ds}/s: adding the observer always lowers the
+    phase margin, and it does not raise the gain margin by more than 0.1 % (it can raise it
+    slightly: see the next test). (Not the delay margin in general: near the neutral limit,
+    K Kd = 0.78, lambda = 4 d, the crossover moves down enough that PM/w_gc grows by
+    0.6 %.)"""
     g = ControllerGains(kp=k_kp_d / (gain * dead_time), kd=k_kd / gain)
     plant = IPDTModel(gain, dead_time)
     pd = stability_margins(g, plant)
@@ -323,8 +324,18 @@ def test_observer_lowers_gain_and_phase_margins(gain, dead_time, k_kd, k_kp_d, l
         g, DisturbanceObserver(lam_over_d * dead_time, gain, dead_time), plant
     )
     assert cost.with_observer.stable
-    assert cost.gain_margin_ratio <= 1.0 + 1e-12
+    assert cost.gain_margin_ratio <= 1.0 + 1e-3
     assert cost.phase_margin_loss > 0.0
+
+
+def test_a_fast_observer_can_raise_the_gain_margin_of_p_control_slightly():
+    # found by the property above: P control (Kd = 0) near its limit K Kp d = 1.19 with a
+    # fast observer, lambda = 0.22 d; the phase crossover moves so that GM rises by 0.017 %
+    g, plant = ControllerGains(kp=1.1875, kd=0.0), IPDTModel(1.0, 1.0)
+    cost = observer_margin_cost(g, DisturbanceObserver(0.21875, 1.0, 1.0), plant)
+    assert cost.without_observer.gain_margin == pytest.approx(1.3227759, rel=1e-7)
+    assert cost.with_observer.gain_margin == pytest.approx(1.3230031, rel=1e-7)
+    assert 1.0 < cost.gain_margin_ratio < 1.001 and cost.phase_margin_loss > 0.0
 
 
 def test_margin_cost_on_the_paper_design():

@@ -43,8 +43,9 @@ pole at the origin (two with a PID's own integrator) and no other pole in Re s >
 Nyquist count needs only the plant's unstable poles. On the nominal IPDT plant,
 1 + L = (lambda s + 1)(s + K C e^{-ds}) / (s (lambda s + 1 - e^{-ds})): the closed-loop
 characteristic roots are those of the plain PD loop plus s = -1/lambda, so the observer does
-not change nominal stability. It does change L: it lowers the gain and phase margins (not
-always the delay margin).
+not change nominal stability. It does change L: it lowers the phase margin and, but for
+slight exceptions (P control with a fast observer: +0.02 % at lambda = 0.22 d), the gain
+margin (not always the delay margin).
 
 *Neutral limit.* For large w, C_eq ~ Kd s with an ideal derivative, so |L(j inf)| = K Kd on the
 IPDT plant, the same neutral-type limit as plain PD (stable only if K Kd < 1).
