@@ -1,6 +1,7 @@
-"""Tests of the robustness study (auvdepth.studies.robustness, auvdepth.models.uncertainty).
+"""Tests of the robustness study (auvdepth.studies.robustness, auvdepth.report.robustness,
+auvdepth.models.uncertainty).
 
-References: the single-loop simulator and statespace.build_linear_model (independent,
+References: the single-loop simulator and auvdepth.models.linear.build_linear_model (independent,
 per-variant computations of what the batched, vectorised study does); the seeded streams
 are checked for independence from chunking and execution (local vs Dask, bit for bit).
 """
@@ -33,9 +34,14 @@ from auvdepth.models.uncertainty import (
     uniform_draws,
 )
 from auvdepth.models.vehicle import list_presets, load_vehicle
-from auvdepth.report.robustness import figure_envelope, figure_histograms
+from auvdepth.report.robustness import (
+    figure_envelope,
+    figure_histograms,
+    format_robustness,
+    run_robustness,
+)
 from auvdepth.simulation.linear import simulate
-from auvdepth.studies.robustness import format_robustness, robustness_study, run_robustness
+from auvdepth.studies.robustness import robustness_study
 
 try:
     import distributed  # noqa: F401

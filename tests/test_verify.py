@@ -12,13 +12,9 @@ from auvdepth.errors import InputError, ModelError, OutputError, VehicleFileErro
 from auvdepth.models.paper import PRINTED_TABLE_II
 from auvdepth.models.vehicle import list_presets
 from auvdepth.report import verify as verify_report
+from auvdepth.report.verify import figure_verification, paper_designs_html, write_verification
 from auvdepth.studies import verify
-from auvdepth.studies.verify import (
-    figure_verification,
-    run_verification,
-    verify_paper_designs,
-    write_verification,
-)
+from auvdepth.studies.verify import run_verification, verify_paper_designs
 
 
 def _no_nan(text):
@@ -150,7 +146,7 @@ def test_table_ii_designs_on_the_dsrv_with_its_actuator_lag(paper_designs):
         assert res[am].stable and small.agrees and small.settled
         assert 0.02 < large.depth_deviation < 0.03
         assert large.nonlinear_metrics.time_in_saturation > 5.0
-    html = paper_designs.html()
+    html = paper_designs_html(paper_designs)
     assert html.count("<tr") == 1 + 12 and 'class="bad"' in html
     _no_nan(json.dumps(paper_designs.to_dict(), allow_nan=False))
     assert any("UNSTABLE" in line for line in paper_designs.summary())

@@ -11,8 +11,8 @@ from auvdepth.textformat import dumps
 
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
+    from auvdepth.report.robustness import format_robustness, run_robustness
     from auvdepth.simulation.batch import default_backend
-    from auvdepth.studies.robustness import format_robustness, run_robustness
     from auvdepth.studies.scaleout import check_dask_address, check_dask_timeout
 
     check_out_folder(args.out, args.force)  # before the work, not after it

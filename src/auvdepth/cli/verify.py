@@ -40,7 +40,8 @@ def _saturation(text: str | None) -> float | None:
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
-    from auvdepth.studies.verify import run_verification, verify_paper_designs, write_verification
+    from auvdepth.report.verify import write_verification
+    from auvdepth.studies.verify import run_verification, verify_paper_designs
 
     check_out_folder(args.out, args.force)  # before the work, not after it
     start = time.perf_counter()

@@ -20,10 +20,13 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from auvdepth.errors import OutputError
 from auvdepth.textformat import dumps, fmt
+
+if TYPE_CHECKING:
+    from auvdepth.analysis.frequency import Margins
 
 __all__ = [
     "atomic_output_dir",
@@ -32,6 +35,7 @@ __all__ = [
     "embed_png",
     "figure_section",
     "html_table",
+    "margin_cells",
     "paragraphs",
     "render_html",
     "write_json",
@@ -313,6 +317,39 @@ def html_table(
         cls = f' class="{row_classes[i]}"' if row_classes and row_classes[i] else ""
         body.append(f"<tr{cls}>" + "".join(_cell(c, digits) for c in row) + "</tr>")
     return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+
+
+def margin_cells(margins: Margins) -> list[Any]:
+    """The cells of one row of a margins table, for :func:`html_table`.
+
+    Parameters
+    ----------
+    margins : Margins
+        Stability margins (:func:`auvdepth.analysis.frequency.stability_margins`).
+
+    Returns
+    -------
+    list
+        Gain margin [-], phase margin [deg], delay margin [s], peak sensitivity Ms [-], and
+        ``'yes'`` or ``'NO'`` for a stable loop (the headers ``GM``, ``PM [deg]``,
+        ``delay margin [s]``, ``Ms``, ``stable``).
+
+    Examples
+    --------
+    >>> from auvdepth.analysis.frequency import stability_margins
+    >>> from auvdepth.models.controller import ControllerGains
+    >>> from auvdepth.models.ipdt import PAPER_IPDT
+    >>> cells = margin_cells(stability_margins(ControllerGains(kp=0.2, kd=0.5), PAPER_IPDT))
+    >>> [round(c, 3) for c in cells[:4]], cells[4]
+    ([1.358, 124.886, 5.027, 3.796], 'yes')
+    """
+    return [
+        margins.gain_margin,
+        margins.phase_margin_deg,
+        margins.delay_margin,
+        margins.max_sensitivity,
+        "yes" if margins.stable else "NO",
+    ]
 
 
 def embed_png(path: Path, alt: str, caption: str) -> str:

@@ -22,22 +22,13 @@ from auvdepth.report.html import (
     bullet_list,
     figure_section,
     html_table,
+    margin_cells,
     paragraphs,
     render_html,
     write_json,
 )
 
 __all__ = ["study_plants", "write_reproduction"]
-
-
-def _margin_cells(m: Any) -> list[Any]:
-    return [
-        m.gain_margin,
-        m.phase_margin_deg,
-        m.delay_margin,
-        m.max_sensitivity,
-        "yes" if m.stable else "NO",
-    ]
 
 
 def write_reproduction(
@@ -290,6 +281,8 @@ def _gm_text(m: Any) -> str:
 
 
 def _report_html(study: Any, figures: Mapping[str, tuple[Path, str]], version: str) -> str:
+    from auvdepth.report.verify import paper_designs_html
+
     a = study.analysis
     fitted = study.fitted
     kv = a.integrator_gain
@@ -358,7 +351,7 @@ def _report_html(study: Any, figures: Mapping[str, tuple[Path, str]], version: s
             ("linear_model", "full linear model"),
         ):
             m = c.margins[key]
-            margin_rows.append([c.label, what, c.requested_gain_margin, *_margin_cells(m)])
+            margin_rows.append([c.label, what, c.requested_gain_margin, *margin_cells(m)])
             design_plant = "fitted_ipdt" if c is rec else "paper_ipdt"
             missed = key == design_plant and abs(m.gain_margin - c.requested_gain_margin) > 1e-6
             margin_cls.append("bad" if (not m.stable or missed) else "")
@@ -478,7 +471,7 @@ def _report_html(study: Any, figures: Mapping[str, tuple[Path, str]], version: s
                         "nonlinear depth stays within the tolerance of the linear one."
                     )
                     + bullet_list(_verification_lines(study.nonlinear))
-                    + study.nonlinear.html(),
+                    + paper_designs_html(study.nonlinear),
                 )
             ]
         ),

@@ -1,197 +1,48 @@
-"""The result of a robustness study, its summary, text report, figures and output folder.
+"""The output of a robustness study: text report, figures and output folder.
 
-:class:`RobustnessResult` holds the per-variant arrays; :meth:`RobustnessResult.summary`
-reduces them to percentiles, :func:`format_robustness` to a text table. The output folder
-of :func:`auvdepth.studies.robustness.run_robustness` (:func:`write_output`): ``summary.json``
-(settings, design, nominal metrics, fractions, percentiles, histograms, file list),
-``variants.npz`` (per-variant perturbation factors, metrics, margins), ``variants.csv``
-(the same for up to :data:`CSV_LIMIT` variants), ``trajectories.npz`` (time, the kept
-depth and stern-plane series, the envelope, the nominal response), ``histograms.png`` and
-``envelope.png``. Everything is written into a temporary folder beside the target and
-renamed at the end (:func:`auvdepth.report.html.atomic_output_dir`), so an interrupted run
-leaves no folder.
+:func:`format_robustness` turns a :class:`auvdepth.studies.robustness.RobustnessResult` into a
+text table; :func:`figure_histograms` and :func:`figure_envelope` draw its distributions and
+depth responses. :func:`run_robustness` is the ``auvdepth robustness`` command: the study
+(:func:`auvdepth.studies.robustness.robustness_study`), then the output folder
+(:func:`write_output`): ``summary.json`` (settings, design, nominal metrics, fractions,
+percentiles, histograms, file list), ``variants.npz`` (per-variant perturbation factors,
+metrics, margins), ``variants.csv`` (the same for up to :data:`CSV_LIMIT` variants),
+``trajectories.npz`` (time, the kept depth and stern-plane series, the envelope, the nominal
+response), ``histograms.png`` and ``envelope.png``. Everything is written into a temporary
+folder beside the target and renamed at the end (:func:`auvdepth.report.html.atomic_output_dir`),
+so an interrupted run leaves no folder.
 """
 
 from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from auvdepth.errors import InputError, OutputError
+from auvdepth.models.vehicle import Vehicle
 from auvdepth.report.html import atomic_output_dir, write_json
-from auvdepth.simulation.batch import METRIC_NAMES, BatchMetrics
-from auvdepth.simulation.linear import SimulationResult
+from auvdepth.simulation.batch import METRIC_NAMES
+from auvdepth.studies.robustness import RobustnessResult, robustness_study
+from auvdepth.studies.scaleout import Progress
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from auvdepth.studies.robustness_chunk import RobustnessSettings
-
 __all__ = [
     "CSV_LIMIT",
-    "PERCENTILES",
-    "RobustnessResult",
     "figure_envelope",
     "figure_histograms",
     "format_robustness",
+    "run_robustness",
     "write_output",
 ]
 
 #: Largest study written as CSV as well as .npz [-].
 CSV_LIMIT = 100_000
-#: Percentiles of the summary [%].
-PERCENTILES: tuple[float, ...] = (1.0, 5.0, 25.0, 50.0, 75.0, 95.0, 99.0)
-
-FloatArray = NDArray[np.float64]
-
-
-def _stats(x: FloatArray) -> dict[str, Any]:
-    """Count, mean, std, min, percentiles, max of the finite values; infinite and
-    undefined (NaN) values are counted apart (an infinite gain margin is common)."""
-    finite = np.isfinite(x)
-    v = x[finite]
-    out: dict[str, Any] = {
-        "count": int(v.size),
-        "infinite": int(np.sum(np.isinf(x))),
-        "undefined": int(np.sum(np.isnan(x))),
-    }
-    if v.size == 0:
-        return out
-    out |= {"mean": float(np.mean(v)), "std": float(np.std(v)), "min": float(v.min())}
-    q = np.percentile(v, PERCENTILES)
-    out |= {f"p{p:g}": float(val) for p, val in zip(PERCENTILES, q, strict=True)}
-    out["max"] = float(v.max())
-    return out
-
-
-def _histogram(x: FloatArray, bins: int = 40) -> dict[str, Any]:
-    v = x[np.isfinite(x)]
-    if v.size == 0:
-        return {"counts": [], "edges": []}
-    lo, hi = np.percentile(v, [0.5, 99.5])
-    if hi <= lo:
-        lo, hi = lo - 0.5, hi + 0.5
-    counts, edges = np.histogram(np.clip(v, lo, hi), bins=bins, range=(lo, hi))
-    return {
-        "counts": counts.tolist(),
-        "edges": edges.tolist(),
-        "below": int(np.sum(v < lo)),
-        "above": int(np.sum(v > hi)),
-        "note": "values outside [edges[0], edges[-1]] are counted in the first or last bin",
-    }
-
-
-@dataclass(frozen=True)
-class RobustnessResult:
-    """Outcome of a robustness study.
-
-    Attributes
-    ----------
-    settings : RobustnessSettings
-    samples : int
-        Number of variants N.
-    parameters : ndarray, shape (N, P)
-        Perturbation factors of each variant [-] (columns: ``settings.uncertainty.
-        parameter_names``).
-    metrics : BatchMetrics
-        Per-variant step metrics (NaN where undefined; diverged variants NaN).
-    margins : dict of ndarray
-        ``gain_margin`` [-], ``phase_margin`` [rad], ``delay_margin`` [s], ``stable``
-        (1/0) of variants 0 .. len - 1 (continuous-time loop, exact delay).
-    time : ndarray
-        Sample times [s].
-    kept_depth, kept_stern_plane : ndarray, shape (keep, K)
-        Depth [m] and stern-plane angle [rad] of variants 0 .. keep - 1.
-    envelope_min, envelope_max : ndarray
-        Pointwise depth range over all (not diverged) variants [m].
-    nominal : SimulationResult
-        The nominal plant with the same design and settings.
-    executor : str
-        Where the chunks ran.
-    elapsed : float
-        Wall time of the study [s].
-    messages : tuple of str
-    """
-
-    settings: RobustnessSettings
-    samples: int
-    parameters: FloatArray
-    metrics: BatchMetrics
-    margins: dict[str, FloatArray]
-    time: FloatArray
-    kept_depth: FloatArray
-    kept_stern_plane: FloatArray
-    envelope_min: FloatArray
-    envelope_max: FloatArray
-    nominal: SimulationResult
-    executor: str
-    elapsed: float
-    messages: tuple[str, ...] = field(default=())
-
-    def fractions(self) -> dict[str, Any]:
-        """Fractions of the variants that diverged, did not settle, saturated, or are
-        unstable by their margins (on the margin subsample) [-]."""
-        m = self.metrics
-        out: dict[str, Any] = {
-            "diverged": float(np.mean(m.diverged)),
-            "not_settled": float(np.mean(~np.isfinite(m.settling_time))),
-            "saturated": float(np.mean(np.nan_to_num(m.time_in_saturation) > 0.0)),
-        }
-        stable = self.margins["stable"]
-        known = stable[np.isfinite(stable)]
-        out["unstable_by_margins"] = float(np.mean(known == 0.0)) if known.size else None
-        out["margin_sample_size"] = int(known.size)
-        return out
-
-    def summary(self) -> dict[str, Any]:
-        """Percentiles of each metric over the variants where it is defined."""
-        m = self.metrics
-        return {
-            "rise_time": _stats(m.rise_time),
-            "settling_time": _stats(m.settling_time),
-            "overshoot_percent": _stats(m.overshoot_percent),
-            "peak_stern_plane_deg": _stats(np.degrees(m.peak_stern_plane)),
-            "iae": _stats(m.iae),
-            "ise": _stats(m.ise),
-            "steady_state_error": _stats(m.steady_state_error),
-            "time_in_saturation": _stats(m.time_in_saturation),
-            "gain_margin": _stats(self.margins["gain_margin"]),
-            "phase_margin_deg": _stats(np.degrees(self.margins["phase_margin"])),
-            "delay_margin": _stats(self.margins["delay_margin"]),
-        }
-
-    def histograms(self) -> dict[str, Any]:
-        """Histograms (counts, edges) of the main distributions."""
-        m = self.metrics
-        data = {
-            "overshoot_percent": m.overshoot_percent,
-            "settling_time": m.settling_time,
-            "rise_time": m.rise_time,
-            "peak_stern_plane_deg": np.degrees(m.peak_stern_plane),
-            "iae": m.iae,
-            "time_in_saturation": m.time_in_saturation,
-            "gain_margin": self.margins["gain_margin"],
-            "phase_margin_deg": np.degrees(self.margins["phase_margin"]),
-        }
-        return {k: _histogram(v) for k, v in data.items()}
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary (no per-variant arrays)."""
-        return {
-            "samples": self.samples,
-            "settings": self.settings.to_dict(),
-            "nominal": self.nominal.metrics.to_dict(),
-            "fractions": self.fractions(),
-            "summary": self.summary(),
-            "executor": self.executor,
-            "elapsed_s": self.elapsed,
-            "messages": list(self.messages),
-        }
 
 
 _TABLE_ROWS = (
@@ -391,3 +242,91 @@ def write_output(result: RobustnessResult, target: Path, force: bool = False) ->
         summary["complete"] = True
         write_json(tmp / "summary.json", summary)
     return sorted(files)
+
+
+# --------------------------------------------------------------------------- CLI entry
+
+
+def run_robustness(
+    vehicle: Vehicle | str = "kadam-tiwari",
+    rule: str | None = "paper",
+    *,
+    samples: int = 1000,
+    spread_percent: float = 20.0,
+    speed_spread_percent: float = 0.0,
+    out: str | Path | None = None,
+    force: bool = False,
+    progress: bool | Progress | None = None,
+    **options: Any,
+) -> RobustnessResult:
+    """The ``auvdepth robustness`` command: the study, then the output folder.
+
+    Parameters
+    ----------
+    vehicle, rule, samples
+        As :func:`auvdepth.studies.robustness.robustness_study`.
+    spread_percent, speed_spread_percent : float
+        Spreads in percent [%] (the CLI's ``--spread``, ``--speed-spread``), 0 <= x < 100.
+    out : str or Path, optional
+        Output folder: ``summary.json``, ``variants.npz`` (per-variant parameters,
+        metrics, margins), ``variants.csv`` (up to 100 000 variants),
+        ``trajectories.npz``, ``histograms.png``, ``envelope.png``. Written into a
+        temporary folder and renamed when complete, so an interrupted or failed run
+        leaves none. Checked before the run.
+    force : bool
+        Replace an existing ``out``.
+    progress : bool or callable, optional
+        As :func:`auvdepth.studies.robustness.robustness_study`; default: a progress line
+        when stderr is a terminal.
+    **options
+        Further keywords of :func:`auvdepth.studies.robustness.robustness_study` (seed,
+        model, convention, gain_margin, dask, dask_timeout, margin_samples, chunk_size,
+        t_end, dt, ...).
+
+    Returns
+    -------
+    RobustnessResult
+        ``result.to_dict()`` is the JSON summary, :func:`format_robustness` the table.
+
+    Raises
+    ------
+    InputError
+        Bad numbers (messages in the CLI's terms), Dask unavailable or unreachable.
+    OutputError
+        ``out`` exists (without ``force``), is a file, or cannot be written.
+    """
+    pct = {}
+    for flag, value in (("--spread", spread_percent), ("--speed-spread", speed_spread_percent)):
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise InputError(f"{flag} must be a number of percent, got {value!r}") from None
+        if not math.isfinite(x) or x < 0.0:
+            raise InputError(f"{flag} must be >= 0 %, got {value!r}")
+        if x >= 100.0:
+            raise InputError(
+                f"{flag} {x:g} % is absurd: a factor 1 +- {x:g} % can flip a coefficient's "
+                "sign or make it zero; give less than 100 (e.g. 20-50)"
+            )
+        pct[flag] = x / 100.0
+    if out is not None:
+        target = Path(out)
+        if target.exists() and not target.is_dir():
+            raise OutputError(f"--out {str(target)!r} is a file, not a folder; give a folder path")
+        if target.exists() and not force:
+            raise OutputError(
+                f"output folder {str(target)!r} already exists; use --force to replace it or "
+                "choose another --out"
+            )
+    result = robustness_study(
+        vehicle,
+        rule,
+        samples=samples,
+        spread=pct["--spread"],
+        speed_spread=pct["--speed-spread"],
+        progress=progress,
+        **options,
+    )
+    if out is not None:
+        write_output(result, Path(out), force=force)
+    return result

@@ -3,8 +3,8 @@
 :func:`write_verification` writes a :class:`auvdepth.studies.verify.VerificationResult` into an
 output folder, atomically, with the building blocks of :mod:`auvdepth.report.html`;
 :func:`figure_verification` draws one step's linear and nonlinear runs;
-:func:`paper_designs_html` is the table of
-:meth:`auvdepth.studies.verify.PaperDesignVerification.html`.
+:func:`paper_designs_html` is the table of a
+:class:`auvdepth.studies.verify.PaperDesignVerification` in the reproduce report.
 """
 
 from __future__ import annotations
@@ -24,21 +24,21 @@ from auvdepth.report.html import (
     bullet_list,
     figure_section,
     html_table,
+    margin_cells,
     paragraphs,
     render_html,
     write_json,
 )
-from auvdepth.report.paper import _margin_cells
 from auvdepth.simulation.linear import write_rows
 from auvdepth.simulation.nonlinear import NonlinearMetrics
-from auvdepth.studies.verify_checks import _pair_text, _pitch
+from auvdepth.studies.verify import format_pair, pitch_angle
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from auvdepth.studies.verify import Progress
-    from auvdepth.studies.verify_results import (
+    from auvdepth.studies.verify import (
         PaperDesignVerification,
+        Progress,
         StepVerification,
         VerificationResult,
     )
@@ -86,7 +86,7 @@ def figure_verification(step: StepVerification, title: str = "") -> Figure:
             ax_d.axhline(
                 sign * math.degrees(step.saturation), color="0.4", linewidth=0.8, linestyle="--"
             )
-    ax_p.plot(lin.time, np.degrees(_pitch(lin)), label="linear model", **style)
+    ax_p.plot(lin.time, np.degrees(pitch_angle(lin)), label="linear model", **style)
     ax_p.plot(nl.time, np.degrees(nl.pitch), label="nonlinear model", **style)
     for ax in (ax_z, ax_d, ax_p):
         ax.grid(True, alpha=0.35)
@@ -177,7 +177,7 @@ def _write_series(path: Path, sv: StepVerification) -> None:
 
 
 def _margin_row(label: str, m: Margins) -> list[Any]:
-    return [label, *_margin_cells(m)]
+    return [label, *margin_cells(m)]
 
 
 def _metrics_rows(steps: Sequence[StepVerification]) -> tuple[list[list[Any]], list[str]]:
@@ -325,8 +325,20 @@ def _html(
 
 
 def paper_designs_html(paper: PaperDesignVerification) -> str:
-    """An HTML table of ``paper.rows()`` (for the reproduce report; backs
-    :meth:`auvdepth.studies.verify.PaperDesignVerification.html`)."""
+    """An HTML table of ``paper.rows()``, one row per (vehicle, Am, step), for the
+    reproduce report.
+
+    Parameters
+    ----------
+    paper : PaperDesignVerification
+        The result of :func:`auvdepth.studies.verify.verify_paper_designs`.
+
+    Returns
+    -------
+    str
+        A ``<table>`` element: gains, margins on the full linear model with the actuator lag,
+        the linear / nonlinear metrics and the verdict of each row.
+    """
     headers = [
         "vehicle (convention)",
         "Am",
@@ -353,10 +365,10 @@ def paper_designs_html(paper: PaperDesignVerification) -> str:
                 r["gain_margin_linear_model"],
                 r["phase_margin_deg_linear_model"],
                 r["step"],
-                _pair_text(r["settling_time_linear"], r["settling_time_nonlinear"]),
-                _pair_text(r["overshoot_percent_linear"], r["overshoot_percent_nonlinear"]),
-                _pair_text(r["peak_pitch_deg_linear"], r["peak_pitch_deg_nonlinear"]),
-                _pair_text(r["time_in_saturation_linear"], r["time_in_saturation_nonlinear"]),
+                format_pair(r["settling_time_linear"], r["settling_time_nonlinear"]),
+                format_pair(r["overshoot_percent_linear"], r["overshoot_percent_nonlinear"]),
+                format_pair(r["peak_pitch_deg_linear"], r["peak_pitch_deg_nonlinear"]),
+                format_pair(r["time_in_saturation_linear"], r["time_in_saturation_nonlinear"]),
                 r["depth_deviation"],
                 "agrees" if r["agrees"] else "differs",
             ]

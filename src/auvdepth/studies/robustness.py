@@ -11,57 +11,401 @@ subsample, the gain, phase and delay margins with the exact delay
 
 The variants are processed in chunks (memory O(chunk) plus ~10 floats per variant for the
 per-variant metrics, which are kept: 80 MB at 10^6 variants), locally or as tasks on a
-dask.distributed scheduler (``dask='local'`` starts a LocalCluster on loopback). The
-result depends only on the settings and the seed: not on the chunk size, the threads or
-where the chunks run (see :mod:`auvdepth.models.uncertainty` for the random streams and
-:mod:`auvdepth.simulation.batch` for the per-variant determinism).
+dask.distributed scheduler (``dask='local'`` starts a LocalCluster on loopback). A chunk's
+settings are a :class:`RobustnessSettings` (what a Dask task receives), :func:`run_chunk`
+is the task and :class:`ChunkResult` its result. The result depends only on the settings and
+the seed: not on the chunk size, the threads or where the chunks run (see
+:mod:`auvdepth.models.uncertainty` for the random streams and :mod:`auvdepth.simulation.batch`
+for the per-variant determinism).
 
-:func:`run_robustness` is the command-line entry: study, then the output folder (summary
-JSON, per-variant metrics, histograms, envelope plot), written atomically.
+:class:`RobustnessResult` holds the per-variant arrays; :meth:`RobustnessResult.summary`
+reduces them to percentiles. The text report, the figures and the output folder are in
+:mod:`auvdepth.report.robustness` (:func:`auvdepth.report.robustness.run_robustness` is the
+command-line entry: study, then the output folder).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import replace
-from pathlib import Path
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
-from auvdepth.errors import InputError, OutputError
+from auvdepth.errors import AuvdepthError, InputError
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.ipdt import IPDTModel, identify
-from auvdepth.models.linear import build_linear_model
+from auvdepth.models.linear import LinearModel, build_linear_model
 from auvdepth.models.transfer import depth_transfer_function
-from auvdepth.models.uncertainty import Uncertainty
-from auvdepth.models.vehicle import Vehicle, load_vehicle
-from auvdepth.report.robustness import RobustnessResult, format_robustness
-from auvdepth.simulation.batch import BatchMetrics, check_backend
-from auvdepth.simulation.linear import simulate
-from auvdepth.studies.robustness_chunk import (
-    _MARGIN_FIELDS,
-    ChunkResult,
-    RobustnessSettings,
-    _margins_available,
-    run_chunk,
+from auvdepth.models.uncertainty import (
+    Uncertainty,
+    ipdt_variants,
+    linear_model_variants,
+    perturbation_factors,
 )
+from auvdepth.models.vehicle import Vehicle, load_vehicle
+from auvdepth.simulation.batch import BatchMetrics, PlantBatch, check_backend, simulate_batch
+from auvdepth.simulation.linear import SimulationResult, simulate
 from auvdepth.studies.scaleout import Progress, execute, resolve_progress
 from auvdepth.validation import non_negative, positive
 
 __all__ = [
     "MAX_SAMPLES",
+    "PERCENTILES",
+    "ChunkResult",
     "RobustnessResult",
     "RobustnessSettings",
-    "format_robustness",
     "robustness_study",
     "run_chunk",
-    "run_robustness",
 ]
 
 #: Largest number of variants of one study (memory: ~100 bytes per variant) [-].
 MAX_SAMPLES: int = 20_000_000
+#: Percentiles of the summary [%].
+PERCENTILES: tuple[float, ...] = (1.0, 5.0, 25.0, 50.0, 75.0, 95.0, 99.0)
+
+_MARGIN_FIELDS = ("gain_margin", "phase_margin", "delay_margin", "stable")
+
+FloatArray = NDArray[np.float64]
+
+
+# --------------------------------------------------------------------------- settings
+
+
+@dataclass(frozen=True)
+class RobustnessSettings:
+    """Everything one chunk of a study needs (picklable; sent to Dask workers).
+
+    Attributes
+    ----------
+    vehicle : Vehicle
+        Nominal vehicle.
+    convention : str
+        Modelling convention of its linear model.
+    uncertainty : Uncertainty
+        How variants are drawn.
+    seed : int
+        Seed of the variant streams.
+    gains : ControllerGains
+        The design under test (kp [rad/m], ki [rad/(m s)], kd [rad s/m], Tf [s]).
+    nominal_ipdt : IPDTModel
+        Nominal IPDT model (the design model; perturbed in an ``'ipdt'`` study).
+    t_end, dt : float
+        Duration and sample time [s].
+    step : float
+        Depth step commanded at t = 0 [m].
+    saturation, rate_limit : float or None
+        Stern-plane travel [rad] and rate [rad/s] limits.
+    actuator_time_constant : float
+        Stern-plane lag [s].
+    extra_delay : float
+        Input delay added to every variant [s].
+    keep : int
+        Trajectories kept: variants 0 .. keep - 1.
+    margin_samples : int
+        Margins computed for variants 0 .. margin_samples - 1.
+    backend : str
+        Batch kernel (resolved, ``'numba'`` or ``'numpy'``).
+    threads : int
+        Kernel threads per chunk.
+    """
+
+    vehicle: Vehicle
+    convention: str
+    uncertainty: Uncertainty
+    seed: int
+    gains: ControllerGains
+    nominal_ipdt: IPDTModel
+    t_end: float
+    dt: float
+    step: float
+    saturation: float | None
+    rate_limit: float | None
+    actuator_time_constant: float
+    extra_delay: float
+    keep: int
+    margin_samples: int
+    backend: str
+    threads: int
+
+    def factors(self, start: int, stop: int) -> FloatArray:
+        """Perturbation factors of variants start .. stop - 1 [-]."""
+        return perturbation_factors(self.uncertainty, self.seed, start, stop)
+
+    def plants(self, start: int, stop: int) -> tuple[PlantBatch, FloatArray]:
+        """The plant variants start .. stop - 1 and their speeds [m/s]."""
+        f = self.factors(start, stop)
+        if self.uncertainty.model == "ipdt":
+            K, d = ipdt_variants(self.nominal_ipdt, f)
+            return PlantBatch.ipdt(K, d), np.full(stop - start, self.vehicle.speed)
+        A, B, speed = linear_model_variants(self.vehicle, self.convention, self.uncertainty, f)
+        return PlantBatch(A, B, np.zeros(stop - start), 3, "linear"), speed
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready settings (angles in degrees with ``_deg``)."""
+        return {
+            "vehicle": self.vehicle.name,
+            "convention": self.convention,
+            "uncertainty": self.uncertainty.to_dict(),
+            "seed": self.seed,
+            "gains": self.gains.to_dict(),
+            "nominal_ipdt": self.nominal_ipdt.to_dict(),
+            "t_end": self.t_end,
+            "dt": self.dt,
+            "step": self.step,
+            "saturation_deg": None if self.saturation is None else math.degrees(self.saturation),
+            "rate_limit_deg_s": None if self.rate_limit is None else math.degrees(self.rate_limit),
+            "actuator_time_constant": self.actuator_time_constant,
+            "extra_delay": self.extra_delay,
+            "kept_trajectories": self.keep,
+            "margin_samples": self.margin_samples,
+            "backend": self.backend,
+        }
+
+
+# --------------------------------------------------------------------------- one chunk
+
+
+@dataclass(frozen=True)
+class ChunkResult:
+    """Result of variants start .. stop - 1 (see :func:`run_chunk`)."""
+
+    start: int
+    stop: int
+    metrics: BatchMetrics
+    kept: NDArray[np.int64]
+    depth: FloatArray
+    stern_plane: FloatArray
+    envelope_min: FloatArray
+    envelope_max: FloatArray
+    margins: dict[str, FloatArray]
+    margin_failures: int
+
+
+def _margins_available() -> bool:
+    try:
+        from auvdepth.analysis.frequency import stability_margins  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _variant_margins(
+    s: RobustnessSettings, plants: PlantBatch, speed: FloatArray, count: int
+) -> tuple[dict[str, FloatArray], int]:
+    """Margins of the first ``count`` variants of a chunk (exact delay), NaN on failure."""
+    out = {name: np.full(count, np.nan) for name in _MARGIN_FIELDS}
+    if count == 0 or not _margins_available():
+        return out, 0
+    from auvdepth.analysis.frequency import stability_margins
+
+    failures = 0
+    for i in range(count):
+        plant: Any
+        if plants.kind == "ipdt":
+            plant = IPDTModel(float(plants.B[i, 0]), float(plants.input_delay[i]) + s.extra_delay)
+        else:
+            model = LinearModel(plants.A[i], plants.B[i], speed=float(speed[i]))
+            plant = depth_transfer_function(model, input_delay=s.extra_delay)
+        try:
+            m = stability_margins(s.gains, plant)
+        except (AuvdepthError, ArithmeticError, ValueError):
+            failures += 1
+            continue
+        out["gain_margin"][i] = m.gain_margin
+        out["phase_margin"][i] = m.phase_margin
+        out["delay_margin"][i] = m.delay_margin
+        out["stable"][i] = 1.0 if m.stable else 0.0
+    return out, failures
+
+
+def run_chunk(settings: RobustnessSettings, start: int, stop: int) -> ChunkResult:
+    """Simulate variants start .. stop - 1 and reduce them (a pure function of its input).
+
+    This is the task run locally or on a Dask worker.
+    """
+    s = settings
+    plants, speed = s.plants(start, stop)
+    keep = np.arange(start, min(stop, s.keep)) - start
+    res = simulate_batch(
+        plants,
+        s.gains,
+        t_end=s.t_end,
+        dt=s.dt,
+        reference=s.step,
+        saturation=s.saturation,
+        rate_limit=s.rate_limit,
+        actuator_time_constant=s.actuator_time_constant,
+        extra_delay=s.extra_delay,
+        keep=keep,
+        backend=s.backend,
+        threads=s.threads,
+    )
+    n_margins = max(0, min(stop, s.margin_samples) - start)
+    margins, failures = _variant_margins(s, plants, speed, n_margins)
+    return ChunkResult(
+        start=start,
+        stop=stop,
+        metrics=res.metrics,
+        kept=res.kept + start,
+        depth=res.depth,
+        stern_plane=res.stern_plane,
+        envelope_min=res.envelope_min,
+        envelope_max=res.envelope_max,
+        margins=margins,
+        margin_failures=failures,
+    )
+
+
+# --------------------------------------------------------------------------- result
+
+
+def _stats(x: FloatArray) -> dict[str, Any]:
+    """Count, mean, std, min, percentiles, max of the finite values; infinite and
+    undefined (NaN) values are counted apart (an infinite gain margin is common)."""
+    finite = np.isfinite(x)
+    v = x[finite]
+    out: dict[str, Any] = {
+        "count": int(v.size),
+        "infinite": int(np.sum(np.isinf(x))),
+        "undefined": int(np.sum(np.isnan(x))),
+    }
+    if v.size == 0:
+        return out
+    out |= {"mean": float(np.mean(v)), "std": float(np.std(v)), "min": float(v.min())}
+    q = np.percentile(v, PERCENTILES)
+    out |= {f"p{p:g}": float(val) for p, val in zip(PERCENTILES, q, strict=True)}
+    out["max"] = float(v.max())
+    return out
+
+
+def _histogram(x: FloatArray, bins: int = 40) -> dict[str, Any]:
+    v = x[np.isfinite(x)]
+    if v.size == 0:
+        return {"counts": [], "edges": []}
+    lo, hi = np.percentile(v, [0.5, 99.5])
+    if hi <= lo:
+        lo, hi = lo - 0.5, hi + 0.5
+    counts, edges = np.histogram(np.clip(v, lo, hi), bins=bins, range=(lo, hi))
+    return {
+        "counts": counts.tolist(),
+        "edges": edges.tolist(),
+        "below": int(np.sum(v < lo)),
+        "above": int(np.sum(v > hi)),
+        "note": "values outside [edges[0], edges[-1]] are counted in the first or last bin",
+    }
+
+
+@dataclass(frozen=True)
+class RobustnessResult:
+    """Outcome of a robustness study.
+
+    Attributes
+    ----------
+    settings : RobustnessSettings
+    samples : int
+        Number of variants N.
+    parameters : ndarray, shape (N, P)
+        Perturbation factors of each variant [-] (columns: ``settings.uncertainty.
+        parameter_names``).
+    metrics : BatchMetrics
+        Per-variant step metrics (NaN where undefined; diverged variants NaN).
+    margins : dict of ndarray
+        ``gain_margin`` [-], ``phase_margin`` [rad], ``delay_margin`` [s], ``stable``
+        (1/0) of variants 0 .. len - 1 (continuous-time loop, exact delay).
+    time : ndarray
+        Sample times [s].
+    kept_depth, kept_stern_plane : ndarray, shape (keep, K)
+        Depth [m] and stern-plane angle [rad] of variants 0 .. keep - 1.
+    envelope_min, envelope_max : ndarray
+        Pointwise depth range over all (not diverged) variants [m].
+    nominal : SimulationResult
+        The nominal plant with the same design and settings.
+    executor : str
+        Where the chunks ran.
+    elapsed : float
+        Wall time of the study [s].
+    messages : tuple of str
+    """
+
+    settings: RobustnessSettings
+    samples: int
+    parameters: FloatArray
+    metrics: BatchMetrics
+    margins: dict[str, FloatArray]
+    time: FloatArray
+    kept_depth: FloatArray
+    kept_stern_plane: FloatArray
+    envelope_min: FloatArray
+    envelope_max: FloatArray
+    nominal: SimulationResult
+    executor: str
+    elapsed: float
+    messages: tuple[str, ...] = field(default=())
+
+    def fractions(self) -> dict[str, Any]:
+        """Fractions of the variants that diverged, did not settle, saturated, or are
+        unstable by their margins (on the margin subsample) [-]."""
+        m = self.metrics
+        out: dict[str, Any] = {
+            "diverged": float(np.mean(m.diverged)),
+            "not_settled": float(np.mean(~np.isfinite(m.settling_time))),
+            "saturated": float(np.mean(np.nan_to_num(m.time_in_saturation) > 0.0)),
+        }
+        stable = self.margins["stable"]
+        known = stable[np.isfinite(stable)]
+        out["unstable_by_margins"] = float(np.mean(known == 0.0)) if known.size else None
+        out["margin_sample_size"] = int(known.size)
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        """Percentiles of each metric over the variants where it is defined."""
+        m = self.metrics
+        return {
+            "rise_time": _stats(m.rise_time),
+            "settling_time": _stats(m.settling_time),
+            "overshoot_percent": _stats(m.overshoot_percent),
+            "peak_stern_plane_deg": _stats(np.degrees(m.peak_stern_plane)),
+            "iae": _stats(m.iae),
+            "ise": _stats(m.ise),
+            "steady_state_error": _stats(m.steady_state_error),
+            "time_in_saturation": _stats(m.time_in_saturation),
+            "gain_margin": _stats(self.margins["gain_margin"]),
+            "phase_margin_deg": _stats(np.degrees(self.margins["phase_margin"])),
+            "delay_margin": _stats(self.margins["delay_margin"]),
+        }
+
+    def histograms(self) -> dict[str, Any]:
+        """Histograms (counts, edges) of the main distributions."""
+        m = self.metrics
+        data = {
+            "overshoot_percent": m.overshoot_percent,
+            "settling_time": m.settling_time,
+            "rise_time": m.rise_time,
+            "peak_stern_plane_deg": np.degrees(m.peak_stern_plane),
+            "iae": m.iae,
+            "time_in_saturation": m.time_in_saturation,
+            "gain_margin": self.margins["gain_margin"],
+            "phase_margin_deg": np.degrees(self.margins["phase_margin"]),
+        }
+        return {k: _histogram(v) for k, v in data.items()}
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (no per-variant arrays)."""
+        return {
+            "samples": self.samples,
+            "settings": self.settings.to_dict(),
+            "nominal": self.nominal.metrics.to_dict(),
+            "fractions": self.fractions(),
+            "summary": self.summary(),
+            "executor": self.executor,
+            "elapsed_s": self.elapsed,
+            "messages": list(self.messages),
+        }
+
+
 # --------------------------------------------------------------------------- study
 
 
@@ -321,91 +665,3 @@ def _resolve_threads(threads: int | None, backend: str) -> int:
     if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
         raise InputError(f"threads must be a positive integer, got {threads!r}")
     return int(threads)
-
-
-# --------------------------------------------------------------------------- CLI entry
-
-
-def run_robustness(
-    vehicle: Vehicle | str = "kadam-tiwari",
-    rule: str | None = "paper",
-    *,
-    samples: int = 1000,
-    spread_percent: float = 20.0,
-    speed_spread_percent: float = 0.0,
-    out: str | Path | None = None,
-    force: bool = False,
-    progress: bool | Progress | None = None,
-    **options: Any,
-) -> RobustnessResult:
-    """The ``auvdepth robustness`` command: :func:`robustness_study`, then the output folder.
-
-    Parameters
-    ----------
-    vehicle, rule, samples
-        As :func:`robustness_study`.
-    spread_percent, speed_spread_percent : float
-        Spreads in percent [%] (the CLI's ``--spread``, ``--speed-spread``), 0 <= x < 100.
-    out : str or Path, optional
-        Output folder: ``summary.json``, ``variants.npz`` (per-variant parameters,
-        metrics, margins), ``variants.csv`` (up to 100 000 variants),
-        ``trajectories.npz``, ``histograms.png``, ``envelope.png``. Written into a
-        temporary folder and renamed when complete, so an interrupted or failed run
-        leaves none. Checked before the run.
-    force : bool
-        Replace an existing ``out``.
-    progress : bool or callable, optional
-        As :func:`robustness_study`; default: a progress line when stderr is a terminal.
-    **options
-        Further keywords of :func:`robustness_study` (seed, model, convention,
-        gain_margin, dask, dask_timeout, margin_samples, chunk_size, t_end, dt, ...).
-
-    Returns
-    -------
-    RobustnessResult
-        ``result.to_dict()`` is the JSON summary, :func:`format_robustness` the table.
-
-    Raises
-    ------
-    InputError
-        Bad numbers (messages in the CLI's terms), Dask unavailable or unreachable.
-    OutputError
-        ``out`` exists (without ``force``), is a file, or cannot be written.
-    """
-    pct = {}
-    for flag, value in (("--spread", spread_percent), ("--speed-spread", speed_spread_percent)):
-        try:
-            x = float(value)
-        except (TypeError, ValueError):
-            raise InputError(f"{flag} must be a number of percent, got {value!r}") from None
-        if not math.isfinite(x) or x < 0.0:
-            raise InputError(f"{flag} must be >= 0 %, got {value!r}")
-        if x >= 100.0:
-            raise InputError(
-                f"{flag} {x:g} % is absurd: a factor 1 +- {x:g} % can flip a coefficient's "
-                "sign or make it zero; give less than 100 (e.g. 20-50)"
-            )
-        pct[flag] = x / 100.0
-    if out is not None:
-        target = Path(out)
-        if target.exists() and not target.is_dir():
-            raise OutputError(f"--out {str(target)!r} is a file, not a folder; give a folder path")
-        if target.exists() and not force:
-            raise OutputError(
-                f"output folder {str(target)!r} already exists; use --force to replace it or "
-                "choose another --out"
-            )
-    result = robustness_study(
-        vehicle,
-        rule,
-        samples=samples,
-        spread=pct["--spread"],
-        speed_spread=pct["--speed-spread"],
-        progress=progress,
-        **options,
-    )
-    if out is not None:
-        from auvdepth.report.robustness import write_output
-
-        write_output(result, Path(out), force=force)
-    return result

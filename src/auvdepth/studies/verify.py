@@ -13,8 +13,8 @@ then checks the design where the paper does not:
    the actuator lag;
 5. linear and nonlinear verification: for each depth step, the sampled closed loop on the
    linear model (:func:`auvdepth.simulation.linear.simulate`) and on the nonlinear model
-   (:func:`auvdepth.models.nonlinear.simulate_nonlinear`) with the same controller and actuator
-   (travel limit, rate limit, lag), and the linear model without the travel and rate
+   (:func:`auvdepth.simulation.nonlinear.simulate_nonlinear`) with the same controller and
+   actuator (travel limit, rate limit, lag), and the linear model without the travel and rate
    limits; their metrics side by side and a verdict;
 6. optionally the same at other speeds (off-design).
 
@@ -26,64 +26,42 @@ kinematics, sin(theta) restoring moment, drag); what the actuator limits do is s
 the difference to the unlimited linear run.
 
 :func:`verify_paper_designs` verifies Kadam & Tiwari's Table II designs on the paper's
-vehicle and on the DSRV preset. :func:`write_verification` writes ``verification.json``,
-``figures/`` and a self-contained ``verification.html`` (:mod:`auvdepth.report.verify`);
-the checks and measures the pipeline uses are in :mod:`auvdepth.studies.verify_checks`. Every name
-of both that this module held before they moved is re-exported here.
+vehicle and on the DSRV preset. The results are frozen dataclasses (:class:`StepVerification`,
+:class:`OffDesignCheck`, :class:`VerificationResult`, :class:`PaperDesignVerification`);
+``to_dict`` gives the JSON form, ``summary`` the closing lines. The output folder
+(``verification.json``, ``figures/``, ``series/`` and ``verification.html``) is written by
+:func:`auvdepth.report.verify.write_verification`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from auvdepth.analysis.frequency import stability_margins
-from auvdepth.analysis.model import analyse_model
-from auvdepth.design.tuning import RULES, tune
-from auvdepth.design.tuning import rule_names as rule_names  # re-exported
-from auvdepth.errors import InputError
-from auvdepth.errors import ModelError as ModelError  # re-exported
+from auvdepth.analysis.frequency import Margins, stability_margins
+from auvdepth.analysis.model import ModelAnalysis, analyse_model
+from auvdepth.design.tuning import RULES, TuningResult, rule_names, tune
+from auvdepth.errors import InputError, ModelError
 from auvdepth.models.controller import ControllerGains
-from auvdepth.models.ipdt import IDENTIFICATION_METHODS as IDENTIFICATION_METHODS  # re-exported
-from auvdepth.models.ipdt import identify
+from auvdepth.models.ipdt import IDENTIFICATION_METHODS, IPDTFit, identify
 from auvdepth.models.linear import LinearModel
 from auvdepth.models.nonlinear import NonlinearModel, build_nonlinear_model
-from auvdepth.models.transfer import TransferFunctionModel as TransferFunctionModel  # re-exported
-from auvdepth.models.trim import find_trim as find_trim  # re-exported
-from auvdepth.models.trim import jacobian_at_trim as jacobian_at_trim  # re-exported
+from auvdepth.models.transfer import TransferFunctionModel
+from auvdepth.models.trim import find_trim, jacobian_at_trim
 from auvdepth.models.vehicle import Vehicle, load_vehicle
-from auvdepth.report.verify import _html as _html  # re-exported
-from auvdepth.report.verify import _margin_row as _margin_row  # re-exported
-from auvdepth.report.verify import _metrics_rows as _metrics_rows  # re-exported
-from auvdepth.report.verify import _stem as _stem  # re-exported
-from auvdepth.report.verify import _write_series as _write_series  # re-exported
-from auvdepth.report.verify import figure_verification, write_verification
-from auvdepth.simulation.linear import simulate
-from auvdepth.simulation.nonlinear import manoeuvre_metrics as manoeuvre_metrics  # re-exported
-from auvdepth.simulation.nonlinear import simulate_nonlinear
-from auvdepth.studies.verify_checks import _MIN_T_END as _MIN_T_END  # re-exported
-from auvdepth.studies.verify_checks import FloatArray as FloatArray  # re-exported
-from auvdepth.studies.verify_checks import (
-    _check_inputs,
-    _default_t_end,
-    _jacobian_error,
-    _metrics_of,
-    _phase_note,
-    _pitch,
-    _refuse_unsuitable,
-    _with_actuator,
+from auvdepth.simulation.linear import SimulationResult, simulate
+from auvdepth.simulation.nonlinear import (
+    NonlinearMetrics,
+    NonlinearResult,
+    manoeuvre_metrics,
+    simulate_nonlinear,
 )
-from auvdepth.studies.verify_checks import _pair_text as _pair_text  # re-exported
-from auvdepth.studies.verify_results import (
-    OffDesignCheck,
-    PaperDesignVerification,
-    StepVerification,
-    VerificationResult,
-)
+from auvdepth.textformat import json_safe
 from auvdepth.validation import finite, positive
 
 __all__ = [
@@ -94,10 +72,10 @@ __all__ = [
     "PaperDesignVerification",
     "StepVerification",
     "VerificationResult",
-    "figure_verification",
+    "format_pair",
+    "pitch_angle",
     "run_verification",
     "verify_paper_designs",
-    "write_verification",
 ]
 
 #: Depth changes verified by default: a small and a large one [m].
@@ -110,8 +88,635 @@ PAPER_DESIGN_CASES: tuple[tuple[str, str], ...] = (
     ("dsrv", "nondimensional"),
 )
 _EXTENSIONS = 2  # doublings of the default t_end while a run has not settled
+_MIN_T_END = 60.0  # [s], the shortest default run
 
+FloatArray = NDArray[np.float64]
 Progress = Callable[[str], None]
+
+
+# ------------------------------------------------------------------------------ measures
+
+
+def _metrics_of(
+    res: SimulationResult | NonlinearResult,
+    saturation: float | None,
+    rate_limit: float | None,
+    tau: float,
+) -> NonlinearMetrics:
+    """The same measures for a linear and a nonlinear run (time in saturation: commands)."""
+    zero = np.zeros_like(res.time)
+    return manoeuvre_metrics(
+        res.time,
+        res.reference,
+        res.depth,
+        zero if res.heave_velocity is None else res.heave_velocity,
+        zero if res.pitch is None else res.pitch,
+        zero if res.pitch_rate is None else res.pitch_rate,
+        res.stern_plane,
+        res.stern_plane_command,
+        saturation=saturation,
+        rate_limit=rate_limit,
+        actuator_time_constant=tau,
+    )
+
+
+def pitch_angle(run: SimulationResult) -> FloatArray:
+    """The pitch angle of a linear run, zeros for a plant without a pitch state.
+
+    Parameters
+    ----------
+    run : SimulationResult
+        A run of :func:`auvdepth.simulation.linear.simulate`.
+
+    Returns
+    -------
+    ndarray
+        theta at ``run.time`` [rad]; zeros when the plant has no pitch state (an IPDT
+        model), so that a linear and a nonlinear run can be compared alike.
+
+    Examples
+    --------
+    >>> from auvdepth.models.controller import ControllerGains
+    >>> from auvdepth.models.ipdt import PAPER_IPDT
+    >>> run = simulate(PAPER_IPDT, ControllerGains(kp=0.2, kd=0.5), t_end=1.0, dt=0.5)
+    >>> pitch_angle(run)
+    array([0., 0., 0.])
+    """
+    return run.pitch if run.pitch is not None else np.zeros_like(run.time)
+
+
+def _num(x: float | None, digits: int = 4) -> str:
+    if x is None or math.isnan(x):
+        return "-"
+    return "inf" if math.isinf(x) else f"{x:.{digits}g}"
+
+
+def format_pair(linear: float | None, nonlinear: float | None) -> str:
+    """Two values side by side, ``'linear / nonlinear'``, to 3 significant digits.
+
+    Parameters
+    ----------
+    linear, nonlinear : float or None
+        The same measure of the linear and the nonlinear run (any unit; the caller
+        names it).
+
+    Returns
+    -------
+    str
+        ``'-'`` stands for a value that is None or NaN (not defined), ``'inf'`` for an
+        infinite one.
+
+    Examples
+    --------
+    >>> format_pair(12.345, None)
+    '12.3 / -'
+    >>> format_pair(float("inf"), 0.5)
+    'inf / 0.5'
+    """
+    return f"{_num(linear, 3)} / {_num(nonlinear, 3)}"
+
+
+def _metric_text(s: StepVerification) -> str:
+    lin, nl = s.linear_metrics, s.nonlinear_metrics
+
+    def pair(a: float | None, b: float | None, unit: str) -> str:
+        return format_pair(a, b) + unit
+
+    deg = math.degrees
+    return (
+        "linear / nonlinear: settling "
+        + pair(lin.settling_time, nl.settling_time, " s")
+        + ", overshoot "
+        + pair(lin.overshoot_percent, nl.overshoot_percent, " %")
+        + ", peak pitch "
+        + pair(deg(lin.peak_pitch), deg(nl.peak_pitch), " deg")
+        + ", time in saturation "
+        + pair(lin.time_in_saturation, nl.time_in_saturation, " s")
+    )
+
+
+# ------------------------------------------------------------------------------ checks
+
+
+def _check_inputs(
+    rule: str,
+    speed: float | None,
+    steps: Sequence[float],
+    dt: float,
+    t_end: float | None,
+    fit_method: str,
+    tolerance: float,
+    speeds: Sequence[float] | None,
+) -> tuple[float | None, tuple[float, ...], float, float | None, float, tuple[float, ...]]:
+    if not isinstance(rule, str) or rule not in RULES:
+        raise InputError(f"unknown tuning rule {rule!r}; available: {', '.join(rule_names())}")
+    if fit_method not in IDENTIFICATION_METHODS:
+        raise InputError(
+            f"unknown fit method {fit_method!r}; choose one of: "
+            f"{', '.join(IDENTIFICATION_METHODS)}"
+        )
+
+    def check_speed(name: str, u: float) -> float:
+        u = finite(name, u)
+        if u <= 0.0:
+            raise InputError(
+                f"{name} must be > 0 m/s (the model is linearised about forward motion), got {u:g}"
+            )
+        return u
+
+    u0 = None if speed is None else check_speed("speed", speed)
+    if isinstance(steps, (int, float)):
+        steps = (steps,)
+    try:
+        step_list = tuple(finite("step", s) for s in steps)
+    except TypeError:
+        raise InputError("steps must be a sequence of depth changes [m], e.g. (1, 20)") from None
+    if not step_list:
+        raise InputError("steps is empty; give at least one depth change [m], e.g. (1, 20)")
+    for s in step_list:
+        if s <= 0.0:
+            raise InputError(
+                f"each step must be a depth change > 0 m (a dive from z = 0), got {s:g}"
+            )
+    dt = positive("dt", dt, "the sample time must be positive [s]")
+    if t_end is not None:
+        t_end = positive("t_end", t_end, "the simulation end time must be positive [s]")
+        if dt > t_end:
+            raise InputError(f"dt = {dt:g} s is longer than t_end = {t_end:g} s")
+    tolerance = positive("tolerance", tolerance, "give it as a fraction of the step, e.g. 0.02")
+    off = tuple(check_speed("off-design speed", u) for u in (speeds or ()))
+    return u0, step_list, dt, t_end, tolerance, off
+
+
+def _with_actuator(tf: TransferFunctionModel, tau: float) -> TransferFunctionModel:
+    """Z/delta_command: the depth transfer function behind a first-order lag 1/(tau s + 1)."""
+    if tau <= 0.0:
+        return tf
+    return TransferFunctionModel(
+        tf.num,
+        np.asarray(np.polymul(tf.den, [tau, 1.0]), dtype=np.float64),
+        tf.input_delay,
+        label=f"{tf.label} with actuator lag {tau:g} s".strip(),
+    )
+
+
+def _refuse_unsuitable(analysis: ModelAnalysis) -> None:
+    model = analysis.model
+    where = f"{model.vehicle} ({model.convention}, u0 = {model.speed:g} m/s)"
+    if not analysis.open_loop_stable:
+        rhp = [p for p in analysis.poles if p.real > 0 or (p.real == 0 and p != 0)]
+        poles = ", ".join(f"{p:.4g}" for p in rhp) or "on the imaginary axis"
+        raise ModelError(
+            f"{where} is open-loop unstable (poles {poles} besides the integrator): an "
+            "IPDT model cannot describe it, so the IPDT tuning rules do not apply; close an "
+            "inner pitch loop (pitch and pitch-rate feedback to the stern plane) first and "
+            "design the depth loop on the stabilised vehicle"
+        )
+    if analysis.split is None:
+        raise ModelError(
+            f"{where}: the depth response has no single integrator "
+            f"({'; '.join(analysis.warnings)}); an IPDT model does not apply"
+        )
+
+
+def _phase_note(analysis: ModelAnalysis, fit: IPDTFit) -> str | None:
+    rhp = [z for z in analysis.zeros if z.real >= 0]
+    if not rhp:
+        return None
+    share = float(sum((1.0 / z).real for z in rhp if z != 0))
+    zeros = ", ".join(f"{z.real:.4g}" if abs(z.imag) < 1e-12 else f"{z:.4g}" for z in rhp)
+    return (
+        f"non-minimum phase: Z/delta_s has zero(s) {zeros} 1/s in the right half-plane (the "
+        f"depth first moves the wrong way); the {fit.method} IPDT fit has no inverse "
+        f"response and folds it into the dead time, d = {fit.dead_time:.4g} s, to which "
+        f"the zeros contribute sum(1/z) = {share:.4g} s of the ramp-asymptote lag; the "
+        "margins on the full linear model account for the zeros exactly"
+    )
+
+
+def _jacobian_error(model: NonlinearModel, analysis: ModelAnalysis) -> float | None:
+    try:
+        jac = jacobian_at_trim(model, find_trim(model))
+    except ModelError:
+        return None
+    a_lin, b_lin = analysis.model.A, analysis.model.B
+    scale = np.maximum(np.max(np.abs(a_lin), axis=1, keepdims=True), 1e-300)
+    err_a = float(np.max(np.abs(jac.A - a_lin) / scale))
+    err_b = float(np.max(np.abs(jac.B - b_lin)) / max(float(np.max(np.abs(b_lin))), 1e-300))
+    return max(err_a, err_b)
+
+
+def _default_t_end(
+    gain: float, dead_time: float, gains: ControllerGains, step: float, sat: float, speed: float
+) -> float:
+    """A run long enough to settle: twice the dead time, the closed-loop settling estimate
+    4 (1 + K kd)/(K kp) of PD on K/s, and the saturated travel step / min(K sat, u0)."""
+    settle = 4.0 * (1.0 + gain * max(gains.kd, 0.0)) / (gain * gains.kp) if gains.kp > 0 else 300.0
+    rate = min(gain * sat, speed) if math.isfinite(sat) else speed
+    return max(_MIN_T_END, 2.0 * (dead_time + settle + step / rate))
+
+
+# ------------------------------------------------------------------------------ results
+
+
+@dataclass(frozen=True)
+class StepVerification:
+    """One depth step on the linear and the nonlinear model, side by side.
+
+    Attributes
+    ----------
+    step : float
+        Depth change [m].
+    speed : float
+        Surge speed u0 [m/s].
+    t_end : float
+        Length of the runs [s].
+    tolerance : float
+        Agreement tolerance on ``depth_deviation`` [-].
+    saturation : float or None
+        Stern-plane travel limit [rad]; None for none.
+    linear, linear_unlimited : SimulationResult
+        The linear model with the same actuator, and without travel and rate limits.
+    nonlinear : NonlinearResult
+    linear_metrics, linear_unlimited_metrics, nonlinear_metrics : NonlinearMetrics
+        Measured alike (:func:`auvdepth.simulation.nonlinear.manoeuvre_metrics`); time in
+        saturation counts the samples whose command reaches the travel limit.
+    depth_deviation : float
+        max |z_nl - z_lin| / step over the common record [-] (the verdict measure).
+    unlimited_deviation : float
+        max |z_nl - z_lin,unlimited| / step [-]: the actuator limits' share shows here.
+    stern_plane_deviation : float
+        max |delta_nl - delta_lin| [rad].
+    pitch_deviation : float
+        max |theta_nl - theta_lin| [rad].
+    messages : tuple of str
+        Messages of the runs.
+    """
+
+    step: float
+    speed: float
+    t_end: float
+    tolerance: float
+    saturation: float | None
+    linear: SimulationResult
+    linear_unlimited: SimulationResult
+    nonlinear: NonlinearResult
+    linear_metrics: NonlinearMetrics
+    linear_unlimited_metrics: NonlinearMetrics
+    nonlinear_metrics: NonlinearMetrics
+    depth_deviation: float
+    unlimited_deviation: float
+    stern_plane_deviation: float
+    pitch_deviation: float
+    messages: tuple[str, ...] = ()
+
+    @property
+    def agrees(self) -> bool:
+        """Nonlinear within ``tolerance`` of linear, and neither run diverged."""
+        return (
+            not self.linear.diverged
+            and not self.nonlinear.diverged
+            and self.depth_deviation <= self.tolerance
+        )
+
+    @property
+    def settled(self) -> bool:
+        """Both runs settle (2 %) within the first three quarters of the record, so that
+        they are seen to stay settled (a limit cycle may enter the band at the very end)."""
+        return all(
+            m.settling_time is not None and m.settling_time <= 0.75 * self.t_end
+            for m in (self.linear_metrics, self.nonlinear_metrics)
+        )
+
+    @property
+    def verdict(self) -> str:
+        """One line: agreement, the measure and the tolerance."""
+        tol = f"{100 * self.tolerance:g} %"
+        head = f"{self.step:g} m step at u0 = {self.speed:g} m/s"
+        if self.nonlinear.diverged or self.linear.diverged:
+            which = "nonlinear" if self.nonlinear.diverged else "linear"
+            return f"{head}: the {which} run diverged (see messages)"
+        dev = f"{100 * self.depth_deviation:.3g} %"
+        if self.agrees:
+            text = f"{head}: nonlinear depth within {dev} of the linear one (tolerance {tol})"
+        else:
+            text = (
+                f"{head}: nonlinear depth differs from the linear one by {dev} of the step "
+                f"(more than the {tol} tolerance)"
+            )
+        if not self.settled:
+            text += f"; not settled to 2 % within 3/4 of the {self.t_end:g} s record"
+        return text
+
+    def to_dict(self, include_series: bool = False) -> dict[str, Any]:
+        """JSON-ready (no NaN/Inf); the time series only if asked for."""
+        d: dict[str, Any] = {
+            "step": self.step,
+            "speed": self.speed,
+            "t_end": self.t_end,
+            "tolerance": self.tolerance,
+            "saturation_deg": None if self.saturation is None else math.degrees(self.saturation),
+            "agrees": self.agrees,
+            "settled": self.settled,
+            "verdict": self.verdict,
+            "depth_deviation": self.depth_deviation,
+            "unlimited_deviation": self.unlimited_deviation,
+            "stern_plane_deviation_deg": math.degrees(self.stern_plane_deviation),
+            "pitch_deviation_deg": math.degrees(self.pitch_deviation),
+            "metrics": {
+                "linear": self.linear_metrics.to_dict(),
+                "nonlinear": self.nonlinear_metrics.to_dict(),
+                "linear_unlimited": self.linear_unlimited_metrics.to_dict(),
+            },
+            "diverged": {
+                "linear": self.linear.diverged,
+                "nonlinear": self.nonlinear.diverged,
+                "linear_unlimited": self.linear_unlimited.diverged,
+            },
+            "nonlinear_terms": list(self.nonlinear.terms),
+            "messages": list(self.messages),
+        }
+        if include_series:
+            d["series"] = self.series()
+        return json_safe(d)
+
+    def series(self) -> dict[str, list[float]]:
+        """The compared series on the common time grid (angles in degrees)."""
+        n = _common(self)
+        lin, nl, un = self.linear, self.nonlinear, self.linear_unlimited
+        cols = {
+            "time": lin.time[:n],
+            "reference": lin.reference[:n],
+            "depth_linear": lin.depth[:n],
+            "depth_nonlinear": nl.depth[:n],
+            "depth_linear_unlimited": un.depth[: min(n, un.time.size)],
+            "stern_plane_deg_linear": np.degrees(lin.stern_plane[:n]),
+            "stern_plane_deg_nonlinear": np.degrees(nl.stern_plane[:n]),
+            "pitch_deg_linear": np.degrees(pitch_angle(lin)[:n]),
+            "pitch_deg_nonlinear": np.degrees(nl.pitch[:n]),
+        }
+        return {k: [float(x) for x in v] for k, v in cols.items()}
+
+
+def _common(sv: StepVerification) -> int:
+    return int(min(sv.linear.time.size, sv.nonlinear.time.size))
+
+
+@dataclass(frozen=True)
+class OffDesignCheck:
+    """The design at another speed: margins on the linear model there, and the steps.
+
+    Attributes
+    ----------
+    speed : float
+        u0 [m/s].
+    open_loop_stable, minimum_phase : bool
+        Of the linear model at this speed.
+    margins : Margins
+        Exact-delay margins of the design on the linear model at this speed, with the
+        actuator lag.
+    jacobian_error : float or None
+        Largest row-scaled |J - A| of the nonlinear model's Jacobian at trim against the
+        linear model [-].
+    steps : tuple of StepVerification
+    notes : tuple of str
+    """
+
+    speed: float
+    open_loop_stable: bool
+    minimum_phase: bool
+    margins: Margins
+    jacobian_error: float | None
+    steps: tuple[StepVerification, ...]
+    notes: tuple[str, ...] = ()
+
+    @property
+    def verified(self) -> bool:
+        """Stable loop and every step agrees and settles."""
+        return self.margins.stable and all(s.agrees and s.settled for s in self.steps)
+
+    def to_dict(self, include_series: bool = False) -> dict[str, Any]:
+        """JSON-ready dictionary."""
+        return json_safe(
+            {
+                "speed": self.speed,
+                "open_loop_stable": self.open_loop_stable,
+                "minimum_phase": self.minimum_phase,
+                "margins": self.margins.to_dict(),
+                "jacobian_error": self.jacobian_error,
+                "verified": self.verified,
+                "steps": [s.to_dict(include_series) for s in self.steps],
+                "notes": list(self.notes),
+            }
+        )
+
+
+@dataclass(frozen=True)
+class VerificationResult:
+    """Everything :func:`run_verification` computed (see the module docstring).
+
+    Attributes
+    ----------
+    vehicle : Vehicle
+    convention : str
+    speed : float
+        Design speed u0 [m/s].
+    rule : str
+        Tuning rule.
+    specification : Mapping
+        ``gain_margin`` [-], ``phase_margin_deg``, ``closed_loop_time_constant`` [s].
+    analysis : ModelAnalysis
+        Linear model, transfer function, poles, zeros at the design speed.
+    fit : IPDTFit
+        The IPDT model the rule was applied to (K [m/(s rad)], d [s]).
+    tuning : TuningResult
+        Gains and the margins on the IPDT model.
+    margins : Mapping of str -> Margins
+        ``'ipdt'``, ``'linear_model'`` (vehicle only) and ``'linear_model_with_actuator'``
+        (with the first-order actuator lag; the loop that is simulated).
+    saturation : float or None
+        Travel limit [rad]; None for none.
+    rate_limit : float or None
+        [rad/s].
+    actuator_time_constant : float
+        [s].
+    include_actuator_in_fit : bool
+        Whether the IPDT was fitted to the response through the actuator lag.
+    dt : float
+        Sample time [s].
+    tolerance : float
+        Agreement tolerance [-].
+    jacobian_error : float or None
+        Largest row-scaled |J - A| of the nonlinear model's Jacobian at trim against the
+        linear model [-] (the linear model is the nonlinear one's linearisation).
+    steps : tuple of StepVerification
+        At the design speed.
+    off_design : tuple of OffDesignCheck
+    notes : tuple of str
+        What the pipeline did and found (fit, phase character, rule warnings).
+    """
+
+    vehicle: Vehicle
+    convention: str
+    speed: float
+    rule: str
+    specification: Mapping[str, float | None]
+    analysis: ModelAnalysis
+    fit: IPDTFit
+    tuning: TuningResult
+    margins: Mapping[str, Margins]
+    saturation: float | None
+    rate_limit: float | None
+    actuator_time_constant: float
+    include_actuator_in_fit: bool
+    dt: float
+    tolerance: float
+    jacobian_error: float | None
+    steps: tuple[StepVerification, ...]
+    off_design: tuple[OffDesignCheck, ...] = ()
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def gains(self) -> ControllerGains:
+        """The controller gains."""
+        return self.tuning.gains
+
+    @property
+    def stable(self) -> bool:
+        """The simulated loop (linear model with actuator lag) is stable, exact delay."""
+        return self.margins["linear_model_with_actuator"].stable
+
+    @property
+    def verified(self) -> bool:
+        """Stable, and at the design speed every step agrees and settles."""
+        return self.stable and all(s.agrees and s.settled for s in self.steps)
+
+    def summary(self) -> list[str]:
+        """The closing note: design, margins, one line per step with its metrics."""
+        g, m = self.gains, self.margins["linear_model_with_actuator"]
+        spec = ", ".join(f"{k} = {v:g}" for k, v in self.specification.items() if v is not None)
+        lines = [
+            f"{self.vehicle.name} ({self.convention}, u0 = {self.speed:g} m/s), rule "
+            f"{self.rule!r}{' (' + spec + ')' if spec else ''}: kp = {g.kp:.4g} rad/m, "
+            f"ki = {g.ki:.4g} rad/(m s), kd = {g.kd:.4g} rad s/m on IPDT K = "
+            f"{self.fit.gain:.4g} m/(s rad), d = {self.fit.dead_time:.4g} s",
+            f"full linear model with actuator: GM = {_num(m.gain_margin)}, PM = "
+            f"{_num(m.phase_margin_deg)} deg, "
+            f"{'stable' if m.stable else 'UNSTABLE'}",
+        ]
+        for s in self.steps:
+            lines.append(s.verdict + "; " + _metric_text(s))
+        for c in self.off_design:
+            lines.append(
+                f"off-design u0 = {c.speed:g} m/s: GM = {_num(c.margins.gain_margin)}, PM = "
+                f"{_num(c.margins.phase_margin_deg)} deg, "
+                f"{'verified' if c.verified else 'NOT verified'}"
+            )
+        lines.append("VERIFIED" if self.verified else "NOT VERIFIED")
+        return lines
+
+    def to_dict(self, include_series: bool = False) -> dict[str, Any]:
+        """JSON-ready dictionary (no NaN or Inf); the time series only if asked for."""
+        return json_safe(
+            {
+                "vehicle": self.vehicle.summary(),
+                "convention": self.convention,
+                "speed": self.speed,
+                "rule": self.rule,
+                "citation": RULES[self.rule].citation,
+                "specification": dict(self.specification),
+                "model": self.analysis.to_dict(),
+                "ipdt_fit": self.fit.to_dict(),
+                "include_actuator_in_fit": self.include_actuator_in_fit,
+                "tuning": self.tuning.to_dict(),
+                "margins": {k: v.to_dict() for k, v in self.margins.items()},
+                "saturation_deg": None
+                if self.saturation is None
+                else math.degrees(self.saturation),
+                "rate_limit_deg_s": None
+                if self.rate_limit is None
+                else math.degrees(self.rate_limit),
+                "actuator_time_constant": self.actuator_time_constant,
+                "dt": self.dt,
+                "tolerance": self.tolerance,
+                "verdict_measure": "max |z_nonlinear - z_linear| / step, same actuator",
+                "jacobian_error": self.jacobian_error,
+                "stable": self.stable,
+                "verified": self.verified,
+                "steps": [s.to_dict(include_series) for s in self.steps],
+                "off_design": [c.to_dict(include_series) for c in self.off_design],
+                "notes": list(self.notes),
+                "summary": self.summary(),
+            }
+        )
+
+
+@dataclass(frozen=True)
+class PaperDesignVerification:
+    """Kadam & Tiwari's Table II designs verified on vehicles (:func:`verify_paper_designs`).
+
+    Attributes
+    ----------
+    gain_margins : tuple of float
+        The Am of Table II [-].
+    results : tuple of VerificationResult
+        One per (vehicle, convention) case and Am, case-major.
+    """
+
+    gain_margins: tuple[float, ...]
+    results: tuple[VerificationResult, ...]
+
+    def rows(self) -> list[dict[str, Any]]:
+        """One flat, JSON-ready row per (vehicle, Am, step): gains, margins, metrics."""
+        out = []
+        for res in self.results:
+            m = res.margins["linear_model_with_actuator"]
+            for s in res.steps:
+                lin, nl = s.linear_metrics, s.nonlinear_metrics
+                out.append(
+                    json_safe(
+                        {
+                            "vehicle": res.vehicle.name,
+                            "convention": res.convention,
+                            "gain_margin_requested": res.specification.get("gain_margin"),
+                            "kp": res.gains.kp,
+                            "kd": res.gains.kd,
+                            "actuator_time_constant": res.actuator_time_constant,
+                            "gain_margin_linear_model": m.gain_margin,
+                            "phase_margin_deg_linear_model": m.phase_margin_deg,
+                            "stable_linear_model": m.stable,
+                            "step": s.step,
+                            "settling_time_linear": lin.settling_time,
+                            "settling_time_nonlinear": nl.settling_time,
+                            "overshoot_percent_linear": lin.overshoot_percent,
+                            "overshoot_percent_nonlinear": nl.overshoot_percent,
+                            "peak_pitch_deg_linear": math.degrees(lin.peak_pitch),
+                            "peak_pitch_deg_nonlinear": math.degrees(nl.peak_pitch),
+                            "peak_stern_plane_deg_nonlinear": math.degrees(nl.peak_stern_plane),
+                            "time_in_saturation_linear": lin.time_in_saturation,
+                            "time_in_saturation_nonlinear": nl.time_in_saturation,
+                            "steady_state_error_nonlinear": nl.steady_state_error,
+                            "depth_deviation": s.depth_deviation,
+                            "unlimited_deviation": s.unlimited_deviation,
+                            "agrees": s.agrees,
+                            "settled": s.settled,
+                            "diverged": s.nonlinear.diverged,
+                        }
+                    )
+                )
+        return out
+
+    def summary(self) -> list[str]:
+        """The closing note: every result's :meth:`VerificationResult.summary`."""
+        return [line for res in self.results for line in res.summary()]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: the rows and every verification (without series)."""
+        return {
+            "gain_margins": list(self.gain_margins),
+            "rows": self.rows(),
+            "verifications": [r.to_dict() for r in self.results],
+        }
 
 
 # ------------------------------------------------------------------------ the pipeline
@@ -171,7 +776,7 @@ def _verify_step(
         depth_deviation=float(np.max(np.abs(nl.depth[:n] - lin.depth[:n]))) / step,
         unlimited_deviation=float(np.max(np.abs(nl.depth[:m] - unlimited.depth[:m]))) / step,
         stern_plane_deviation=float(np.max(np.abs(nl.stern_plane[:n] - lin.stern_plane[:n]))),
-        pitch_deviation=float(np.max(np.abs(nl.pitch[:n] - _pitch(lin)[:n]))),
+        pitch_deviation=float(np.max(np.abs(nl.pitch[:n] - pitch_angle(lin)[:n]))),
         messages=tuple(
             [f"linear: {msg}" for msg in lin.messages]
             + [f"nonlinear: {msg}" for msg in nl.messages]
