@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 from auvdepth.errors import InputError, OutputError
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.ipdt import IPDTModel
-from auvdepth.models.linear import CONVENTIONS, build_linear_model
+from auvdepth.models.linear import build_linear_model
 from auvdepth.models.uncertainty import (
     SAMPLING_BLOCK,
     Uncertainty,
@@ -33,7 +33,7 @@ from auvdepth.models.uncertainty import (
     perturbation_factors,
     uniform_draws,
 )
-from auvdepth.models.vehicle import list_presets, load_vehicle
+from auvdepth.models.vehicle import CONVENTIONS, list_presets, load_vehicle
 from auvdepth.report.robustness import (
     figure_envelope,
     figure_histograms,

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from auvdepth.errors import InputError, ModelError
-from auvdepth.models.linear import CONVENTIONS, build_linear_model
-from auvdepth.models.vehicle import Coefficient, Vehicle
+from auvdepth.models.linear import build_linear_model
+from auvdepth.models.vehicle import CONVENTIONS, Coefficient, Vehicle
 
 # eq. (14) as printed
 A_PRINTED = np.array(

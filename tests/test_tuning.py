@@ -418,3 +418,17 @@ def test_tuning_result_is_frozen_and_serialisable():
     assert d["rule"] == "gain-margin"
     assert d["specification"]["phase_margin_deg"] == pytest.approx(70.0)
     assert d["achieved"]["gain_margin"] == pytest.approx(2.5)
+
+
+def test_theta_of_the_largest_kp_is_the_root_of_its_equation():
+    # the constant of design.gain_margin is the root of tan(theta) = 1/(pi/2 + theta),
+    # written out so that importing the module needs no scipy
+    import math
+
+    from scipy.optimize import brentq
+
+    from auvdepth.design.gain_margin import gain_margin_family_theta
+
+    root = brentq(lambda t: math.cos(t) - (math.pi / 2 + t) * math.sin(t), 0.0, math.pi / 2,
+                  xtol=1e-15)  # fmt: skip
+    assert gain_margin_family_theta(2.0) == pytest.approx(root, abs=2e-15)

@@ -5,13 +5,16 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 
 def json_safe(obj: Any) -> Any:
     """Convert numpy types to Python ones and non-finite floats to None, recursively."""
+    import numpy as np  # here, not at import: the light commands need no numpy
+
     if isinstance(obj, dict):
         return {str(k): json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -37,6 +40,8 @@ def dumps(obj: Any) -> str:
 
 def fmt(x: Any, digits: int = 6) -> str:
     """Format a number for a table: ``inf`` and ``nan`` spelled out, else ``digits`` sig."""
+    import numpy as np
+
     if x is None:
         return "-"
     if isinstance(x, (bool, np.bool_)):
@@ -74,6 +79,8 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[Any]], digits: int = 6
 
 def matrix(m: np.ndarray, digits: int = 5) -> str:
     """A numeric matrix as aligned text."""
+    import numpy as np
+
     arr = np.atleast_2d(m)
     cells = [[fmt(float(v), digits) for v in row] for row in arr]
     w = max(len(c) for row in cells for c in row)
@@ -82,6 +89,7 @@ def matrix(m: np.ndarray, digits: int = 5) -> str:
 
 def poly(coeffs: Sequence[float] | np.ndarray, var: str = "s", digits: int = 6) -> str:
     """A polynomial in descending powers as text."""
+
     n = len(coeffs) - 1
     terms = []
     for i, c in enumerate(coeffs):

@@ -39,7 +39,6 @@ from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import brentq, minimize_scalar
 
 from auvdepth.analysis.rational import RationalLoop, horner, rational_loop, trailing_zeros
 from auvdepth.errors import InputError, ModelError
@@ -413,6 +412,8 @@ def _ipdt_pd(K: float, d: float, kp: float, kd: float) -> Margins | None:
     crossover sets the gain margin; w_gc = K Kp / sqrt(1 - (K Kd)^2) and
     PM = pi/2 + asin(K Kd) - w_gc d.
     """
+    from scipy.optimize import brentq
+
     a, b, r = K * kp, K * kd, kd / kp
     if b >= 1.0:
         return None
@@ -580,6 +581,8 @@ def _phase_crossovers(
     loop: RationalLoop, w: NDArray[np.float64], lr: NDArray[np.complex128]
 ) -> list[tuple[float, int]]:
     """(frequency, direction) of every crossing of an odd multiple of pi by arg L."""
+    from scipy.optimize import brentq
+
     phr = np.unwrap(np.angle(lr))
     ph = phr - w * loop.delay
     sheet = np.floor((ph + math.pi) / math.tau)
@@ -813,6 +816,8 @@ def _max_sensitivity_grid(
     loop: RationalLoop, w: NDArray[np.float64], g: NDArray[np.float64]
 ) -> tuple[float, float]:
     """Refine the smallest local minima of |1 + L|^2 on the grid with a bounded optimiser."""
+    from scipy.optimize import brentq, minimize_scalar
+
     interior = np.flatnonzero((g[1:-1] <= g[:-2]) & (g[1:-1] <= g[2:])) + 1
     # a neutral loop has a local minimum per turn of the delay, all of similar depth, so
     # refine every grid minimum that is not clearly shallower than the deepest one

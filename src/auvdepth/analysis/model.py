@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from auvdepth.errors import ModelError
 from auvdepth.models.ipdt import identify
-from auvdepth.models.linear import CONVENTIONS, LinearModel, build_linear_model
+from auvdepth.models.linear import LinearModel, build_linear_model
 from auvdepth.models.paper import Comparison, model_errata
 from auvdepth.models.transfer import (
     IntegratorSplit,
@@ -23,7 +23,7 @@ from auvdepth.models.transfer import (
     depth_transfer_function,
     split_integrator,
 )
-from auvdepth.models.vehicle import Vehicle, load_vehicle
+from auvdepth.models.vehicle import CONVENTIONS, Vehicle, load_vehicle
 
 __all__ = [
     "ConventionRow",

@@ -30,8 +30,13 @@ class _Terminated(KeyboardInterrupt):
     """SIGTERM, raised like Ctrl-C so that every ``with``/``finally`` cleanup runs."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``auvdepth`` command."""
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser of the ``auvdepth`` command.
+
+    With ``argv``, only the command it names gets its full parser (the others just their
+    one-line help), so that ``--help``, ``--version`` and the light commands do not import
+    what the other commands need (scipy, numpy's heavier users).
+    """
     from auvdepth.cli import design, model, robustness, run, verify
 
     parser = Parser(
@@ -49,8 +54,17 @@ def build_parser() -> argparse.ArgumentParser:
         "give it before the command: auvdepth --debug COMMAND ...",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
-    for module in (model, design, run, verify, robustness):
-        module.register(sub)
+    modules = (model, design, run, verify, robustness)
+    named = {n for m in modules for n in m.COMMANDS}
+    wanted = None if argv is None else next((a for a in argv if a in named), "")
+    for module in modules:
+        if module is model and wanted in model.COMMANDS:
+            model.register(sub, only=wanted)
+        elif wanted is None or wanted in module.COMMANDS:
+            module.register(sub)
+        else:
+            for name, text in module.COMMANDS.items():
+                sub.add_parser(name, help=text)
     return parser
 
 
@@ -65,7 +79,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         name = "auvdepth"
         debug = "--debug" in argv[: argv.index("--")] if "--" in argv else "--debug" in argv
         try:
-            parser = build_parser()
+            parser = build_parser(argv)
             try:
                 args = parser.parse_args(argv)
             except SystemExit as exc:  # argparse: --help (0) or a usage error (2)

@@ -33,7 +33,7 @@ def vehicle_arg(p: argparse.ArgumentParser, default: str | None = "kadam-tiwari"
 
 
 def convention_arg(p: argparse.ArgumentParser) -> None:
-    from auvdepth.models.linear import CONVENTIONS
+    from auvdepth.models.vehicle import CONVENTIONS
 
     p.add_argument(
         "--convention",

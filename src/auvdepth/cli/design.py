@@ -28,6 +28,13 @@ def _tuning_plant(args: argparse.Namespace) -> tuple[Any, Any, str]:
     return PAPER_IPDT, None, "the paper's eq. (18)"
 
 
+#: This module's commands and their one-line help (``auvdepth --help`` lists them).
+COMMANDS: dict[str, str] = {
+    "tune": "PD/PID tuning rules for IPDT processes, with the margins they achieve",
+    "margins": "exact-delay stability margins of a given controller",
+}
+
+
 def _margin_rows(m: Any) -> list[list[Any]]:
     return [
         ["gain margin [-]", m.gain_margin],
@@ -202,7 +209,7 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser(
         "tune",
-        help="PD/PID tuning rules for IPDT processes, with the margins they achieve",
+        help=COMMANDS["tune"],
         description="Tune a controller for K e^(-ds)/s by a rule (paper eqs. 20-21, an exact "
         "gain-margin rule, and published rules) and report the margins it really achieves "
         "with the exact delay; --compare tabulates every rule. The IPDT model is --gain/"
@@ -246,7 +253,7 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser(
         "margins",
-        help="exact-delay stability margins of a given controller",
+        help=COMMANDS["margins"],
         description="Gain and phase margins, crossover frequencies, delay margin, maximum "
         "sensitivity and a stability verdict valid for delay (also neutral) loops, for "
         "C(s) = kp + ki/s + kd s/(Tf s + 1) on an IPDT model and/or a vehicle's full model.",

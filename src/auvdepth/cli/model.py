@@ -133,19 +133,32 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: Any) -> None:
-    """Add this module's subcommands to the ``auvdepth`` parser."""
+#: This module's commands and their one-line help (``auvdepth --help`` lists them).
+COMMANDS: dict[str, str] = {
+    "presets": "list the built-in vehicles and their sources",
+    "model": "linear depth-plane model, transfer function, errata",
+    "identify": "fit an IPDT model K e^(-ds)/s to the depth transfer function",
+}
+
+
+def register(sub: Any, only: str | None = None) -> None:
+    """Add this module's subcommands to the ``auvdepth`` parser (with ``only``, the other
+    commands get just their one-line help: ``presets`` needs none of their imports)."""
     p = sub.add_parser(
         "presets",
-        help="list the built-in vehicles and their sources",
+        help=COMMANDS["presets"],
         description="List the built-in vehicle presets with their citations.",
     )
     json_arg(p)
     p.set_defaults(handler=_cmd_presets)
+    if only == "presets":
+        for name in ("model", "identify"):
+            sub.add_parser(name, help=COMMANDS[name])
+        return
 
     p = sub.add_parser(
         "model",
-        help="linear depth-plane model, transfer function, errata",
+        help=COMMANDS["model"],
         description="The linear depth-plane model x' = A x + B delta_s (x = [w, q, theta, z]), "
         "the depth transfer function Z/delta_s, its integrator split, poles and zeros, and "
         "for the paper's vehicle the table of printed vs computed values.",
@@ -165,7 +178,7 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser(
         "identify",
-        help="fit an IPDT model K e^(-ds)/s to the depth transfer function",
+        help=COMMANDS["identify"],
         description="Approximate the depth transfer function by K e^(-d s)/s (paper eq. 18). "
         "Methods: " + "; ".join(f"{k}: {v}" for k, v in IDENTIFICATION_METHODS.items()),
     )

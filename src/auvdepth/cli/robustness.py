@@ -9,6 +9,11 @@ from typing import Any
 from auvdepth.cli.common import check_out_folder, convention_arg, emit, json_arg, vehicle_arg
 from auvdepth.textformat import dumps
 
+#: This module's commands and their one-line help (``auvdepth --help`` lists them).
+COMMANDS: dict[str, str] = {
+    "robustness": "Monte Carlo of a design over uncertain coefficients (batched; Dask optional)",
+}
+
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
     from auvdepth.report.robustness import format_robustness, run_robustness
@@ -57,7 +62,7 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser(
         "robustness",
-        help="Monte Carlo of a design over uncertain coefficients (batched; Dask optional)",
+        help=COMMANDS["robustness"],
         description="Tune a design on the nominal vehicle, then simulate N variants whose "
         "hydrodynamic coefficients (or IPDT K and d with --model ipdt) are perturbed by a "
         "uniform factor 1 + spread U(-1, 1), in vectorised batches with exact zero-order "

@@ -25,6 +25,12 @@ from auvdepth.cli.common import (
 )
 from auvdepth.textformat import dumps, fmt, table
 
+#: This module's commands and their one-line help (``auvdepth --help`` lists them).
+COMMANDS: dict[str, str] = {
+    "simulate": "closed-loop depth simulation (IPDT or full linear model)",
+    "reproduce": "reproduce the paper: results.json, Figs. 2-9 and report.html",
+}
+
 
 def _full_tf(model: Any) -> Any:
     from auvdepth.models.transfer import depth_transfer_function
@@ -232,7 +238,7 @@ def register(sub: Any) -> None:
     """Add this module's subcommands to the ``auvdepth`` parser."""
     p = sub.add_parser(
         "simulate",
-        help="closed-loop depth simulation (IPDT or full linear model)",
+        help=COMMANDS["simulate"],
         description="Sampled-data closed-loop simulation of the depth loop: exact zero-order "
         "hold, exact (also fractional) input delay, stern-plane saturation, rate limit and "
         "lag, derivative on the measurement by default.",
@@ -351,7 +357,7 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser(
         "reproduce",
-        help="reproduce the paper: results.json, Figs. 2-9 and report.html",
+        help=COMMANDS["reproduce"],
         description="Run Kadam & Tiwari's whole pipeline on the paper's vehicle (or another) "
         "and write DIR/results.json (printed vs computed), DIR/figures/ (PNG and SVG of "
         "Figs. 2-9, each on the IPDT and the full model) and a self-contained DIR/report.html. "

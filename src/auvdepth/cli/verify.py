@@ -19,6 +19,11 @@ from auvdepth.cli.common import (
 )
 from auvdepth.textformat import dumps
 
+#: This module's commands and their one-line help (``auvdepth --help`` lists them).
+COMMANDS: dict[str, str] = {
+    "verify": "design with a rule, then verify on the full linear and the nonlinear vehicle",
+}
+
 
 def _saturation(text: str | None) -> float | None:
     """``--saturation-deg``: degrees, or ``none`` for no limit; None: the vehicle's."""
@@ -104,7 +109,7 @@ def register(sub: Any) -> None:
     """Add ``verify`` to the ``auvdepth`` parser."""
     p = sub.add_parser(
         "verify",
-        help="design with a rule, then verify on the full linear and the nonlinear vehicle",
+        help=COMMANDS["verify"],
         description="The pipeline model -> IPDT fit -> tuning -> exact-delay margins on the "
         "full linear model -> linear and nonlinear simulation of a small and a large depth "
         "change, with metrics side by side (settling time, overshoot, peak pitch, time in "

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import math
 
-from scipy.optimize import brentq
-
 from auvdepth.errors import InfeasibleSpecificationError, InputError
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.ipdt import IPDTModel
@@ -28,10 +26,9 @@ __all__ = [
     "gain_margin_family_theta",
 ]
 
-#: theta maximising Kp on the gain-margin family: tan(theta) = 1/(pi/2 + theta) [rad]
-_THETA_MAX_KP: float = brentq(
-    lambda t: math.cos(t) - (math.pi / 2 + t) * math.sin(t), 0.0, math.pi / 2, xtol=1e-15
-)
+#: theta maximising Kp on the gain-margin family, the root of tan(theta) = 1/(pi/2 + theta)
+#: [rad] (``brentq`` to 1e-15; a constant, so that importing the module needs no scipy)
+_THETA_MAX_KP: float = 0.45796151131553764
 
 
 def check_gain_margin(gain_margin: float) -> float:
@@ -205,6 +202,8 @@ def gain_margin_family_theta(gain_margin: float, phase_margin: float | None = No
             f"allows (Kp -> 0); feasible range is {math.degrees(lo):.6g} <= PM < "
             f"{math.degrees(hi):.6g} deg"
         )
+    from scipy.optimize import brentq
+
     theta: float = brentq(
         lambda t: gain_margin_family_phase_margin(am, t) - pm,
         0.0,

@@ -40,24 +40,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from auvdepth.errors import InputError, ModelError
-from auvdepth.models.vehicle import Vehicle
+from auvdepth.models.vehicle import CONVENTIONS, Vehicle
 
 if TYPE_CHECKING:
     import control
 
-__all__ = ["CONVENTIONS", "STATE_NAMES", "LinearModel", "build_linear_model", "mass_matrix"]
+__all__ = ["STATE_NAMES", "LinearModel", "build_linear_model", "mass_matrix"]
 
-#: Modelling conventions, with a one-line description (details in the module docstring).
-CONVENTIONS: dict[str, str] = {
-    "paper": "as printed in Kadam & Tiwari eq. (14): prime coefficients in dimensional "
-    "equations, heave q-term Z_q - m u0, M_theta not divided by u0^2",
-    "fossen": "as Fossen's MSS DSRV.m: prime coefficients in dimensional equations, "
-    "no m u0 q term, M_theta / U^2",
-    "nondimensional": "physically consistent: SNAME prime equations made dimensional "
-    "with the vehicle's length and speed",
-    "dimensional": "SI coefficients in the dimensional equations (for files with "
-    "normalisation = 'si')",
-}
 _PRIME_ONLY = ("paper", "fossen", "nondimensional")
 
 #: State order of every depth-plane model: heave velocity [m/s], pitch rate [rad/s],

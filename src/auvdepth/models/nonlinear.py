@@ -133,7 +133,7 @@ class NonlinearModel:
     vehicle : str
         Vehicle name.
     convention : str
-        Modelling convention (see :data:`auvdepth.models.linear.CONVENTIONS`).
+        Modelling convention (see :data:`auvdepth.models.vehicle.CONVENTIONS`).
     speed : float
         Surge speed u0, held constant [m/s].
     mass_matrix : tuple of tuple of float, shape (2, 2)
@@ -328,7 +328,7 @@ def build_nonlinear_model(
     vehicle : Vehicle or str
         A vehicle, preset name or TOML path.
     convention : str, optional
-        One of :data:`auvdepth.models.linear.CONVENTIONS` (default: the vehicle's).
+        One of :data:`auvdepth.models.vehicle.CONVENTIONS` (default: the vehicle's).
     speed : float, optional
         Surge speed u0 [m/s], > 0 (default: the vehicle's nominal speed).
     include_net_buoyancy : bool

@@ -31,8 +31,8 @@ from numpy.typing import NDArray
 
 from auvdepth.errors import InputError, ModelError
 from auvdepth.models.ipdt import IPDTModel
-from auvdepth.models.linear import CONVENTIONS, build_linear_model
-from auvdepth.models.vehicle import Coefficient, Vehicle
+from auvdepth.models.linear import build_linear_model
+from auvdepth.models.vehicle import CONVENTIONS, Coefficient, Vehicle
 
 __all__ = [
     "HYDRODYNAMIC_COEFFICIENTS",

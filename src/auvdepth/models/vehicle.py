@@ -184,6 +184,20 @@ _TERM_FIXES = {
 #: ``[printed]`` entries that code reads, with their shape (rows, columns; 0: a vector).
 _PRINTED_SHAPES = {"eq14_A": (4, 4), "eq14_B": (4, 0)}
 
+#: Modelling conventions of the depth-plane model
+#: (:func:`auvdepth.models.linear.build_linear_model`): name -> what it does. A vehicle
+#: file's ``default_convention`` names one of them.
+CONVENTIONS: dict[str, str] = {
+    "paper": "as printed in Kadam & Tiwari eq. (14): prime coefficients in dimensional "
+    "equations, heave q-term Z_q - m u0, M_theta not divided by u0^2",
+    "fossen": "as Fossen's MSS DSRV.m: prime coefficients in dimensional equations, "
+    "no m u0 q term, M_theta / U^2",
+    "nondimensional": "physically consistent: SNAME prime equations made dimensional "
+    "with the vehicle's length and speed",
+    "dimensional": "SI coefficients in the dimensional equations (for files with "
+    "normalisation = 'si')",
+}
+
 
 @dataclass(frozen=True)
 class Coefficient:
