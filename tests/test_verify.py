@@ -79,8 +79,9 @@ def test_quadratic_terms_make_the_difference_grow_like_the_amplitude():
 def test_large_step_saturates_and_departs_from_the_linear_model(dsrv_amplitudes):
     """20 m on the DSRV: the stern plane saturates in both runs, the pitch reaches ~28 deg,
     and the nonlinear depth departs from the linear one by more than the 2 % tolerance
-    (2.8 % here; 37x the 1 m difference). It is less than the a^2 extrapolation from 1 m
-    (400x), because the travel limit bounds the pitch angle."""
+    (3.1 % here with DSRV.py's servo, the travel limit on the servo's state in both models;
+    2.8 % when the limit clipped the command). It is less than the a^2 extrapolation from
+    1 m (400x), because the travel limit bounds the pitch angle."""
     small, large = dsrv_amplitudes.steps[2], dsrv_amplitudes.steps[3]
     assert large.linear_metrics.time_in_saturation > 1.0
     assert large.nonlinear_metrics.time_in_saturation > 1.0
@@ -90,7 +91,7 @@ def test_large_step_saturates_and_departs_from_the_linear_model(dsrv_amplitudes)
     assert math.radians(20.0) < large.nonlinear_metrics.peak_pitch < math.radians(35.0)
     # without the travel limit the linear model would overshoot by 24 % (as for 1 m)
     assert large.unlimited_deviation > 0.5
-    assert "differs from the linear one by 2.8" in large.verdict
+    assert "differs from the linear one by 3.15" in large.verdict
     assert not dsrv_amplitudes.verified
 
 
@@ -144,8 +145,9 @@ def test_table_ii_designs_on_the_dsrv_with_its_actuator_lag(paper_designs):
     for am in (2.0, 3.0):
         small, large = res[am].steps
         assert res[am].stable and small.agrees and small.settled
-        assert 0.02 < large.depth_deviation < 0.03
-        assert large.nonlinear_metrics.time_in_saturation > 5.0
+        # DSRV.py's servo (limit on its state): 3.15 % and 2.70 %, 5.8 s and 4.6 s at the limit
+        assert 0.025 < large.depth_deviation < 0.035
+        assert large.nonlinear_metrics.time_in_saturation > 4.0
     html = paper_designs_html(paper_designs)
     assert html.count("<tr") == 1 + 12 and 'class="bad"' in html
     _no_nan(json.dumps(paper_designs.to_dict(), allow_nan=False))
@@ -237,8 +239,9 @@ def test_linear_and_nonlinear_runs_are_measured_alike(dsrv_amplitudes):
     assert s.linear_metrics.peak_pitch == np.max(np.abs(lin.pitch))
     assert s.linear_metrics.settling_time == lin.metrics.settling_time
     assert s.nonlinear_metrics == s.nonlinear.metrics
-    # the actuator lag keeps the plane below the limit; the command is what saturates
-    assert np.max(np.abs(lin.stern_plane)) < s.saturation
+    # DSRV.py's servo: the lag's state runs into the travel limit and stops there
+    assert np.max(np.abs(lin.stern_plane)) == pytest.approx(s.saturation, rel=1e-12)
+    assert np.max(np.abs(lin.stern_plane_command)) > 1.5 * s.saturation
 
 
 # ------------------------------------------------------------------------- bad input

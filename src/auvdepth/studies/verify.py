@@ -747,13 +747,14 @@ def _verify_step(
         "dt": loop.dt,
         "reference": step,
         "actuator_time_constant": loop.tau,
+        "limit_on": model.servo.limit_on,  # the vehicle's servo in both models
     }
     lin = simulate(
         linear,
         loop.gains,
         saturation=None if math.isinf(sat) else sat,
         rate_limit=loop.rate_limit,
-        anti_windup="conditional",  # simulate_nonlinear's law
+        anti_windup="conditional",  # simulate_nonlinear's default
         **kw,
     )
     unlimited = simulate(linear, loop.gains, saturation=None, **kw)
