@@ -27,7 +27,8 @@ import numpy as np
 
 from auvdepth.jit import numba_available
 from auvdepth.models.controller import ControllerGains
-from auvdepth.simulation.batch import PlantBatch, default_threads, simulate_batch
+from auvdepth.simulation.batch import default_threads, simulate_batch
+from auvdepth.simulation.plants import PlantBatch
 from auvdepth.simulation.zoh import discretize_delayed_zoh
 
 A14 = np.array(

@@ -22,14 +22,10 @@ from auvdepth.models.controller import ControllerGains
 from auvdepth.models.ipdt import PAPER_IPDT, IPDTModel
 from auvdepth.models.linear import LinearModel
 from auvdepth.models.transfer import TransferFunctionModel
-from auvdepth.simulation.batch import (
-    BatchMetrics,
-    PlantBatch,
-    default_backend,
-    discretize_batch,
-    simulate_batch,
-)
+from auvdepth.simulation.batch import default_backend, discretize_batch, simulate_batch
 from auvdepth.simulation.linear import simulate
+from auvdepth.simulation.plants import PlantBatch
+from auvdepth.simulation.results import BatchMetrics
 from auvdepth.simulation.zoh import discretize_delayed_zoh
 
 try:

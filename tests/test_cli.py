@@ -541,7 +541,7 @@ def test_a_full_disk_while_writing_gives_one_line_and_no_temporary_file(
 ):
     import errno
 
-    from auvdepth.simulation.linear import SimulationResult
+    from auvdepth.simulation.results import SimulationResult
 
     def full(self, path):
         with open(path, "w") as f:

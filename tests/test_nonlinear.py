@@ -25,7 +25,8 @@ from auvdepth.models.nonlinear import (
 from auvdepth.models.trim import find_trim, jacobian_at_trim
 from auvdepth.models.vehicle import Coefficient, load_vehicle
 from auvdepth.simulation.linear import simulate
-from auvdepth.simulation.nonlinear import METHODS, manoeuvre_metrics, simulate_nonlinear
+from auvdepth.simulation.metrics import manoeuvre_metrics
+from auvdepth.simulation.nonlinear import METHODS, simulate_nonlinear
 
 PD = ControllerGains(kp=0.2236, kd=0.3401)  # Kadam & Tiwari Table II, A_m = 2
 

@@ -57,7 +57,8 @@ if TYPE_CHECKING:
         split_integrator,
     )
     from auvdepth.models.vehicle import Vehicle, list_presets, load_vehicle
-    from auvdepth.simulation.linear import LoadDisturbance, SimulationResult, simulate
+    from auvdepth.simulation.linear import LoadDisturbance, simulate
+    from auvdepth.simulation.results import SimulationResult
 
 
 def __getattr__(name: str) -> Any:

@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from auvdepth.models.ipdt import IPDTFit
-    from auvdepth.simulation.linear import SimulationResult
+    from auvdepth.simulation.results import SimulationResult
 
 __all__ = [
     "figure_bode",

@@ -25,7 +25,7 @@ import numpy as np
 from auvdepth.errors import InputError, OutputError
 from auvdepth.models.vehicle import Vehicle
 from auvdepth.report.html import atomic_output_dir, write_json
-from auvdepth.simulation.batch import METRIC_NAMES
+from auvdepth.simulation.results import METRIC_NAMES
 from auvdepth.studies.robustness import RobustnessResult, robustness_study
 from auvdepth.studies.scaleout import Progress
 

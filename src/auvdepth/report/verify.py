@@ -29,8 +29,7 @@ from auvdepth.report.html import (
     render_html,
     write_json,
 )
-from auvdepth.simulation.linear import write_rows
-from auvdepth.simulation.nonlinear import NonlinearMetrics
+from auvdepth.simulation.results import NonlinearMetrics, write_rows
 from auvdepth.studies.verify import format_pair, pitch_angle
 
 if TYPE_CHECKING:

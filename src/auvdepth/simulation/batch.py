@@ -22,24 +22,17 @@ import contextlib
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from auvdepth.design.observer import DisturbanceObserver
-from auvdepth.errors import InputError, ModelError
+from auvdepth.errors import InputError
 from auvdepth.jit import numba_available
 from auvdepth.models.controller import ControllerGains
 from auvdepth.simulation.inputs import Reference, setup_run
-from auvdepth.simulation.linear import (
-    DEFAULT_SATURATION,
-    Plant,
-    as_state_space,
-    discretize_observer,
-    readonly,
-)
+from auvdepth.simulation.linear import DEFAULT_SATURATION, discretize_observer
 from auvdepth.simulation.loop import (
     LINEAR,
     N_ACCUMULATORS,
@@ -55,16 +48,13 @@ from auvdepth.simulation.loop import (
     run_lanes_compiled,
 )
 from auvdepth.simulation.loop import METRIC_NAMES as _STEP_METRICS
-from auvdepth.simulation.metrics import StepMetrics
+from auvdepth.simulation.plants import Plant, PlantBatch
+from auvdepth.simulation.results import BatchMetrics, BatchResult
 from auvdepth.simulation.zoh import GRID_TOLERANCE, BatchDiscretization, discretize_batch
 
 __all__ = [
     "BACKENDS",
-    "METRIC_NAMES",
     "BatchDiscretization",
-    "BatchMetrics",
-    "BatchResult",
-    "PlantBatch",
     "check_backend",
     "default_backend",
     "default_threads",
@@ -74,9 +64,6 @@ __all__ = [
 
 #: Kernels of :func:`simulate_batch`.
 BACKENDS: tuple[str, ...] = ("numba", "numpy")
-
-#: Per-variant metrics of :class:`BatchMetrics`.
-METRIC_NAMES: tuple[str, ...] = (*_STEP_METRICS, "diverged", "divergence_time")
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -121,234 +108,7 @@ def default_threads() -> int:
 # --------------------------------------------------------------------------- plants
 
 
-@dataclass(frozen=True)
-class PlantBatch:
-    """N linear plants x' = A_i x + B_i u(t - d_i) with a common depth output.
-
-    Parameters
-    ----------
-    A : array_like, shape (N, n, n)
-        State matrices [1/s].
-    B : array_like, shape (N, n)
-        Input vectors [state unit / (s rad)].
-    input_delay : array_like, shape (N,) or float
-        Input delays d_i [s], >= 0.
-    output_index : int
-        Index of the depth state z [m] in x.
-    kind : str
-        ``'ipdt'``, ``'linear'`` or ``'transfer_function'`` (for reports).
-
-    Examples
-    --------
-    >>> b = PlantBatch.ipdt(gain=[1.47, 1.2], dead_time=[0.5, 0.6])
-    >>> b.size, b.A.shape, b.input_delay.tolist()
-    (2, (2, 1, 1), [0.5, 0.6])
-    """
-
-    A: FloatArray
-    B: FloatArray
-    input_delay: FloatArray
-    output_index: int
-    kind: str = "linear"
-
-    def __post_init__(self) -> None:
-        A = np.array(self.A, dtype=float)
-        B = np.array(self.B, dtype=float)
-        if A.ndim != 3 or A.shape[1] != A.shape[2] or B.shape != A.shape[:2]:
-            raise ModelError(
-                f"a plant batch needs A of shape (N, n, n) and B of shape (N, n), "
-                f"got A {A.shape} and B {B.shape}"
-            )
-        if A.shape[0] < 1:
-            raise InputError("a plant batch needs at least one plant")
-        delay = np.array(np.broadcast_to(np.asarray(self.input_delay, float), A.shape[:1]))
-        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
-            bad = np.flatnonzero(~(np.isfinite(A).all(axis=(1, 2)) & np.isfinite(B).all(axis=1)))
-            raise ModelError(f"plant(s) {bad[:5].tolist()} of the batch have non-finite A or B")
-        if not np.all(np.isfinite(delay)) or np.any(delay < 0.0):
-            raise InputError(
-                "input delays must be finite and >= 0 s (a negative one is non-causal)"
-            )
-        if not 0 <= int(self.output_index) < A.shape[1]:
-            raise InputError(f"output_index {self.output_index} is not a state index")
-        object.__setattr__(self, "A", readonly(A))
-        object.__setattr__(self, "B", readonly(B))
-        object.__setattr__(self, "input_delay", readonly(delay))
-        object.__setattr__(self, "output_index", int(self.output_index))
-
-    @property
-    def size(self) -> int:
-        """Number of plants N."""
-        return int(self.A.shape[0])
-
-    @property
-    def order(self) -> int:
-        """State dimension n."""
-        return int(self.A.shape[1])
-
-    @classmethod
-    def ipdt(cls, gain: ArrayLike, dead_time: ArrayLike) -> PlantBatch:
-        """IPDT plants K_i e^{-d_i s}/s (Kadam & Tiwari eq. (18)); K [m/(s rad)], d [s]."""
-        K = np.asarray(gain, dtype=float).reshape(-1)
-        d = np.broadcast_to(np.asarray(dead_time, dtype=float), K.shape)
-        if np.any(~np.isfinite(K)) or np.any(K <= 0.0):
-            raise InputError("IPDT gains K must be finite and > 0")
-        return cls(np.zeros((K.size, 1, 1)), K.reshape(-1, 1), d, 0, "ipdt")
-
-    @classmethod
-    def from_plants(cls, plants: Sequence[Plant], extra_delay: float = 0.0) -> PlantBatch:
-        """Stack IPDT, linear or transfer-function models of one structure.
-
-        ``extra_delay`` [s] is added to each plant's own input delay, as in
-        :func:`auvdepth.simulation.linear.simulate`.
-        """
-        if len(plants) == 0:
-            raise InputError("give at least one plant")
-        ss = [as_state_space(p, extra_delay) for p in plants]
-        first = ss[0]
-        for i, s in enumerate(ss):
-            if s.A.shape != first.A.shape or s.output_index != first.output_index:
-                raise ModelError(
-                    f"plant {i} has {s.A.shape[0]} states and output {s.output_index}, plant 0 "
-                    f"{first.A.shape[0]} and {first.output_index}; a batch needs one structure"
-                )
-        return cls(
-            np.stack([s.A for s in ss]),
-            np.stack([s.B for s in ss]),
-            np.array([s.delay for s in ss]),
-            first.output_index,
-            first.kind,
-        )
-
-    def take(self, indices: ArrayLike) -> PlantBatch:
-        """The sub-batch of the plants at ``indices``."""
-        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
-        return PlantBatch(
-            self.A[idx], self.B[idx], self.input_delay[idx], self.output_index, self.kind
-        )
-
-
 # --------------------------------------------------------------------------- results
-
-
-@dataclass(frozen=True)
-class BatchMetrics:
-    """Step metrics of N loops, one array entry per variant (NaN: undefined).
-
-    Attributes
-    ----------
-    rise_time, settling_time : ndarray
-        10-90 % rise time and 2 % settling time of the last command step [s]; NaN if not
-        reached within the record.
-    overshoot_percent : ndarray
-        Overshoot past the command [% of the step].
-    peak_stern_plane : ndarray
-        Largest applied stern-plane magnitude [rad].
-    iae, ise : ndarray
-        Integrals of |e| [m s] and e^2 [m^2 s] (trapezoidal rule).
-    steady_state_error : ndarray
-        Command minus depth at the end [m].
-    time_in_saturation : ndarray
-        Time at the travel limit [s]; NaN without a limit.
-    diverged : ndarray of bool
-        The state left the divergence bound (the variant was stopped; other metrics NaN).
-    divergence_time : ndarray
-        When it did [s]; NaN otherwise.
-
-    See :class:`auvdepth.simulation.metrics.StepMetrics` for the definitions (one definition:
-    :func:`auvdepth.simulation.loop.metrics_update`).
-    """
-
-    rise_time: FloatArray
-    settling_time: FloatArray
-    overshoot_percent: FloatArray
-    peak_stern_plane: FloatArray
-    iae: FloatArray
-    ise: FloatArray
-    steady_state_error: FloatArray
-    time_in_saturation: FloatArray
-    diverged: NDArray[np.bool_]
-    divergence_time: FloatArray
-
-    @classmethod
-    def concatenate(cls, parts: Sequence[BatchMetrics]) -> BatchMetrics:
-        """The metrics of consecutive batches, in order."""
-        return cls(
-            **{name: np.concatenate([getattr(p, name) for p in parts]) for name in METRIC_NAMES}
-        )
-
-    def __len__(self) -> int:
-        return int(self.iae.size)
-
-    def columns(self) -> dict[str, NDArray[Any]]:
-        """The arrays by name (``peak_stern_plane`` [rad]; see also :meth:`step_metrics`)."""
-        return {name: getattr(self, name) for name in METRIC_NAMES}
-
-    def step_metrics(self, index: int) -> StepMetrics:
-        """Variant ``index`` as a :class:`~auvdepth.simulation.metrics.StepMetrics` (NaN:
-        None)."""
-
-        def opt(name: str) -> float | None:
-            v = float(getattr(self, name)[index])
-            return None if math.isnan(v) else v
-
-        return StepMetrics(
-            rise_time=opt("rise_time"),
-            settling_time=opt("settling_time"),
-            overshoot_percent=opt("overshoot_percent"),
-            peak_stern_plane=opt("peak_stern_plane"),
-            iae=float(self.iae[index]),
-            ise=float(self.ise[index]),
-            steady_state_error=float(self.steady_state_error[index]),
-            time_in_saturation=opt("time_in_saturation"),
-        )
-
-
-@dataclass(frozen=True)
-class BatchResult:
-    """Metrics of every variant, trajectories of the kept ones, and the depth envelope.
-
-    Attributes
-    ----------
-    time : ndarray, shape (K,)
-        Sample times [s].
-    reference, filtered_reference : ndarray, shape (K,)
-        Depth command and the tracked (pre-filtered) reference [m].
-    metrics : BatchMetrics
-        One entry per variant.
-    kept : ndarray of int, shape (M,)
-        Indices of the variants whose series are kept.
-    depth, stern_plane : ndarray, shape (M, K)
-        Depth [m] and applied stern-plane angle [rad] of the kept variants (NaN after a
-        divergence).
-    envelope_min, envelope_max : ndarray, shape (K,)
-        Smallest and largest depth over the variants still inside the divergence bound
-        at each sample [m] (NaN where none is).
-    backend : str
-        Kernel used.
-    dt : float
-        Sample time [s].
-    messages : tuple of str
-        Notes about the run.
-    """
-
-    time: FloatArray
-    reference: FloatArray
-    filtered_reference: FloatArray
-    metrics: BatchMetrics
-    kept: IntArray
-    depth: FloatArray
-    stern_plane: FloatArray
-    envelope_min: FloatArray
-    envelope_max: FloatArray
-    backend: str
-    dt: float
-    messages: tuple[str, ...] = field(default=())
-
-    @property
-    def size(self) -> int:
-        """Number of variants N."""
-        return len(self.metrics)
 
 
 # --------------------------------------------------------------------------- kernels

@@ -31,24 +31,17 @@ version (many loops at once) is :func:`auvdepth.simulation.batch.simulate_batch`
 
 from __future__ import annotations
 
-import csv
-import io
 import math
-import os
 from dataclasses import dataclass, replace
-from pathlib import Path
-from typing import IO, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from auvdepth.design.observer import DisturbanceObserver
-from auvdepth.errors import InputError, ModelError, OutputError
+from auvdepth.errors import InputError
 from auvdepth.jit import numba_available
 from auvdepth.models.controller import ControllerGains
-from auvdepth.models.ipdt import IPDTModel
-from auvdepth.models.linear import LinearModel
-from auvdepth.models.transfer import TransferFunctionModel
 from auvdepth.simulation.inputs import LoadDisturbance, Reference, load_increments, setup_run
 from auvdepth.simulation.loop import (
     LINEAR,
@@ -58,9 +51,10 @@ from auvdepth.simulation.loop import (
     run_loop,
     run_loop_compiled,
 )
-from auvdepth.simulation.metrics import StepMetrics, step_metrics
+from auvdepth.simulation.metrics import step_metrics
+from auvdepth.simulation.plants import Plant, as_state_space
+from auvdepth.simulation.results import SimulationResult, StepMetrics, readonly
 from auvdepth.simulation.zoh import GRID_TOLERANCE, DelayedZOH, discretize_delayed_zoh
-from auvdepth.textformat import json_number
 
 __all__ = [
     "BACKENDS",
@@ -70,7 +64,6 @@ __all__ = [
     "DiscreteObserver",
     "LoadDisturbance",
     "Reference",
-    "SimulationResult",
     "StepMetrics",
     "discretize_delayed_zoh",
     "discretize_observer",
@@ -91,7 +84,6 @@ BACKENDS: dict[str, str] = {
     "python": "the same functions interpreted",
 }
 
-Plant = IPDTModel | LinearModel | TransferFunctionModel
 FloatArray = NDArray[np.float64]
 _EMPTY = np.zeros(0)
 _MAX_STABILITY_STATES = 300
@@ -100,194 +92,7 @@ _MAX_STABILITY_STATES = 300
 # --------------------------------------------------------------------------- plants
 
 
-@dataclass(frozen=True)
-class StateSpacePlant:
-    """A plant as x' = A x + B u(t - delay) with the depth at ``output_index`` (internal form
-    of the simulators; ``vehicle_indices`` are the (w, q, theta) states of a vehicle)."""
-
-    A: FloatArray
-    B: FloatArray
-    output_index: int
-    delay: float
-    kind: str
-    vehicle_indices: tuple[int, int, int] | None  # (w, q, theta) for a vehicle model
-
-
-def as_state_space(plant: Plant, extra_delay: float = 0.0) -> StateSpacePlant:
-    """:class:`StateSpacePlant` of an IPDT, linear or transfer-function model."""
-    if isinstance(plant, IPDTModel):
-        return StateSpacePlant(
-            np.zeros((1, 1)),
-            np.array([plant.gain]),
-            0,
-            plant.dead_time + extra_delay,
-            "ipdt",
-            None,
-        )
-    if isinstance(plant, LinearModel):
-        names = plant.state_names
-        try:
-            idx = (names.index("w"), names.index("q"), names.index("theta"))
-        except ValueError:
-            idx = None
-        return StateSpacePlant(
-            np.array(plant.A), np.array(plant.B), plant.depth_index, extra_delay, "linear", idx
-        )
-    if isinstance(plant, TransferFunctionModel):
-        num, den = plant.num / plant.den[0], plant.den / plant.den[0]
-        order = den.size - 1
-        if order < 1 or num.size > order:
-            raise ModelError(
-                "the simulator needs a strictly proper transfer function (no direct feedthrough)"
-            )
-        # observable canonical form, so that the output is the first state
-        A = np.zeros((order, order))
-        A[:, 0] = -den[1:]
-        A[:-1, 1:] = np.eye(order - 1)
-        B = np.zeros(order)
-        B[order - num.size :] = num
-        return StateSpacePlant(A, B, 0, plant.input_delay + extra_delay, "transfer_function", None)
-    raise InputError(
-        "plant must be an IPDTModel, a LinearModel or a TransferFunctionModel, "
-        f"got {type(plant).__name__}"
-    )
-
-
 # --------------------------------------------------------------------------- results
-
-
-def readonly(a: FloatArray) -> FloatArray:
-    """``a``, made read-only (the series of frozen results)."""
-    a.setflags(write=False)
-    return a
-
-
-@dataclass(frozen=True)
-class SimulationResult:
-    """Time series and metrics of one closed-loop simulation.
-
-    All series are sampled at ``time`` (t_k = k dt); inputs are held over [t_k, t_{k+1}).
-
-    Attributes
-    ----------
-    time : ndarray
-        Sample times [s].
-    reference : ndarray
-        Depth command r(t_k) [m] (positive down).
-    filtered_reference : ndarray
-        The reference the controller tracks, after the optional pre-filter [m].
-    depth : ndarray
-        Depth z [m], positive down.
-    stern_plane : ndarray
-        Applied stern-plane angle delta_s (after saturation, rate limit and lag) [rad].
-    stern_plane_command : ndarray
-        Controller output, the commanded angle [rad].
-    disturbance : ndarray
-        Input-referred load at the samples [rad] (zeros without one).
-    heave_velocity, pitch, pitch_rate : ndarray or None
-        w [m/s], theta [rad], q [rad/s] of a vehicle model; None for an IPDT or a
-        transfer-function plant, which have no such states.
-    metrics : StepMetrics
-    diverged : bool
-        True if a state left the divergence bound; the series then end at the last sample
-        inside the bound (they are truncated, not padded).
-    loop_stable : bool or None
-        Whether the linear sampled-data loop (limits inactive) is asymptotically stable;
-        None if not checked (very long delay buffers).
-    spectral_radius : float or None
-        Largest closed-loop eigenvalue magnitude of that linear loop [-].
-    messages : tuple of str
-        Notes and warnings about the run.
-    plant_kind : str
-        ``'ipdt'``, ``'linear'`` or ``'transfer_function'``.
-    dt : float
-        Sample time [s].
-    input_delay : float
-        Total input delay simulated [s].
-    """
-
-    time: FloatArray
-    reference: FloatArray
-    filtered_reference: FloatArray
-    depth: FloatArray
-    stern_plane: FloatArray
-    stern_plane_command: FloatArray
-    disturbance: FloatArray
-    heave_velocity: FloatArray | None
-    pitch: FloatArray | None
-    pitch_rate: FloatArray | None
-    metrics: StepMetrics
-    diverged: bool
-    loop_stable: bool | None
-    spectral_radius: float | None
-    messages: tuple[str, ...]
-    plant_kind: str
-    dt: float
-    input_delay: float
-    gains: ControllerGains
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary (no time series): metrics, flags, messages, settings."""
-        return {
-            "plant_kind": self.plant_kind,
-            "dt": self.dt,
-            "t_end": float(self.time[-1]),
-            "input_delay": self.input_delay,
-            "gains": self.gains.to_dict(),
-            "diverged": self.diverged,
-            "loop_stable": self.loop_stable,
-            "spectral_radius": json_number(self.spectral_radius),
-            "messages": list(self.messages),
-            "metrics": self.metrics.to_dict(),
-        }
-
-    def csv_columns(self) -> dict[str, FloatArray]:
-        """The CSV columns: time, reference, depth, stern_plane_deg, and for a vehicle
-        heave_velocity, pitch_deg, pitch_rate_deg_s (SI units otherwise)."""
-        cols = {
-            "time": self.time,
-            "reference": self.reference,
-            "depth": self.depth,
-            "stern_plane_deg": np.degrees(self.stern_plane),
-        }
-        w, theta, q = self.heave_velocity, self.pitch, self.pitch_rate
-        if w is not None and theta is not None and q is not None:
-            cols["heave_velocity"] = w
-            cols["pitch_deg"] = np.degrees(theta)
-            cols["pitch_rate_deg_s"] = np.degrees(q)
-        return cols
-
-    def write_csv(self, target: str | os.PathLike[str] | IO[str]) -> None:
-        """Write :meth:`csv_columns` to a path or an open text file.
-
-        Raises
-        ------
-        OutputError
-            If the file cannot be written.
-        """
-        cols = self.csv_columns()
-        rows = np.column_stack(list(cols.values()))
-        if isinstance(target, (str, os.PathLike)):
-            try:
-                with Path(target).open("w", newline="", encoding="utf-8") as fh:
-                    write_rows(fh, list(cols), rows)
-            except OSError as exc:
-                raise OutputError(f"cannot write CSV file {os.fspath(target)!r}: {exc}") from None
-        else:
-            write_rows(target, list(cols), rows)
-
-    def to_csv(self) -> str:
-        """The CSV text of :meth:`write_csv`."""
-        buf = io.StringIO()
-        self.write_csv(buf)
-        return buf.getvalue()
-
-
-def write_rows(fh: IO[str], header: list[str], rows: FloatArray) -> None:
-    """CSV rows (10 significant digits) under ``header``."""
-    writer = csv.writer(fh, lineterminator="\n")
-    writer.writerow(header)
-    writer.writerows([[f"{v:.10g}" for v in row] for row in rows.tolist()])
 
 
 # --------------------------------------------------------------------------- the loop

@@ -10,7 +10,6 @@ inside its loop (:func:`auvdepth.simulation.loop.metrics_update`): one definitio
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -18,72 +17,13 @@ from numpy.typing import ArrayLike, NDArray
 from auvdepth.errors import InputError
 from auvdepth.jit import numba_available
 from auvdepth.simulation.loop import MetricSettings, record_metrics, record_metrics_compiled
+from auvdepth.simulation.results import NonlinearMetrics, StepMetrics
 from auvdepth.simulation.zoh import GRID_TOLERANCE
-from auvdepth.textformat import json_number
 from auvdepth.validation import finite, positive
 
-__all__ = ["StepMetrics", "step_metrics"]
+__all__ = ["manoeuvre_metrics", "nonlinear_metrics", "step_metrics"]
 
 FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class StepMetrics:
-    """Step-response and effort metrics of a depth manoeuvre.
-
-    Attributes
-    ----------
-    rise_time : float or None
-        10 % to 90 % rise time of the last command step [s]; None if not reached.
-    settling_time : float or None
-        Time from the step until the depth stays within 2 % of the step size around the
-        commanded depth [s]; None if it does not settle within the record.
-    overshoot_percent : float or None
-        Peak overshoot past the commanded depth, in percent of the step size [%].
-    peak_stern_plane : float or None
-        Largest applied stern-plane magnitude [rad].
-    iae, ise : float
-        Integral of |e| [m s] and of e^2 [m^2 s] over the record, e = command - depth
-        (trapezoidal rule on the samples).
-    steady_state_error : float
-        Command minus depth at the end of the record [m].
-    time_in_saturation : float or None
-        Time the applied stern-plane angle spends at its travel limit [s] (each sample's
-        held interval is counted); None without a limit.
-    recovery_time : float or None
-        After a load disturbance: time from its onset until the depth stays within 2 % of
-        the peak deviation from its final value [s]; None without a disturbance.
-    """
-
-    rise_time: float | None
-    settling_time: float | None
-    overshoot_percent: float | None
-    peak_stern_plane: float | None
-    iae: float
-    ise: float
-    steady_state_error: float
-    time_in_saturation: float | None
-    recovery_time: float | None = None
-
-    @property
-    def peak_stern_plane_deg(self) -> float | None:
-        """Largest applied stern-plane magnitude [deg]."""
-        return None if self.peak_stern_plane is None else math.degrees(self.peak_stern_plane)
-
-    def to_dict(self) -> dict[str, float | None]:
-        """JSON-ready dictionary; undefined or non-finite values are None."""
-        return {
-            "rise_time": json_number(self.rise_time),
-            "settling_time": json_number(self.settling_time),
-            "overshoot_percent": json_number(self.overshoot_percent),
-            "peak_stern_plane": json_number(self.peak_stern_plane),
-            "peak_stern_plane_deg": json_number(self.peak_stern_plane_deg),
-            "iae": json_number(self.iae),
-            "ise": json_number(self.ise),
-            "steady_state_error": json_number(self.steady_state_error),
-            "time_in_saturation": json_number(self.time_in_saturation),
-            "recovery_time": json_number(self.recovery_time),
-        }
 
 
 # --------------------------------------------------------------------------- metrics
@@ -210,3 +150,111 @@ def step_metrics(
         time_in_saturation=opt(7) if limited else None,
         recovery_time=recovery,
     )
+
+
+def nonlinear_metrics(
+    t: FloatArray,
+    r: FloatArray,
+    z: FloatArray,
+    w: FloatArray,
+    q: FloatArray,
+    th: FloatArray,
+    a: FloatArray,
+    u: FloatArray,
+    saturation: float,
+    rate_band: float,
+) -> NonlinearMetrics:
+    # rise, settling (2 %), overshoot and offset of the last command step: as for the linear
+    # simulator; the saturation time is the nonlinear record's own (on the command u_k)
+    step = step_metrics(t, r, z)
+    held = np.diff(t)
+    in_sat = rate_limited = None
+    if math.isfinite(saturation):
+        in_sat = float(np.sum(held[np.abs(u[:-1]) >= saturation]))
+    if math.isfinite(rate_band):
+        prev = np.concatenate([[0.0], a])[: u.size - 1]  # a_{k-1}, a_{-1} = 0
+        wanted = np.clip(u[:-1], -saturation, saturation)
+        got = np.clip(wanted, prev - rate_band, prev + rate_band)
+        rate_limited = float(np.sum(held[got != wanted]))
+    return NonlinearMetrics(
+        peak_pitch=float(np.max(np.abs(th))),
+        peak_pitch_rate=float(np.max(np.abs(q))),
+        peak_heave_velocity=float(np.max(np.abs(w))),
+        peak_stern_plane=float(np.max(np.abs(a))),
+        time_in_saturation=in_sat,
+        time_rate_limited=rate_limited,
+        settling_time=step.settling_time,
+        overshoot_percent=step.overshoot_percent,
+        rise_time=step.rise_time,
+        steady_state_error=step.steady_state_error,
+    )
+
+
+def manoeuvre_metrics(
+    time: ArrayLike,
+    reference: ArrayLike,
+    depth: ArrayLike,
+    heave_velocity: ArrayLike,
+    pitch: ArrayLike,
+    pitch_rate: ArrayLike,
+    stern_plane: ArrayLike,
+    stern_plane_command: ArrayLike,
+    *,
+    saturation: float | None = None,
+    rate_limit: float | None = None,
+    actuator_time_constant: float = 0.0,
+) -> NonlinearMetrics:
+    """:class:`NonlinearMetrics` of the sampled series of any run with this actuator law.
+
+    For measuring a linear run (:func:`auvdepth.simulation.linear.simulate`, same actuator) exactly
+    as :func:`simulate_nonlinear` measures its own.
+
+    Parameters
+    ----------
+    time : array_like
+        Uniform sample times [s].
+    reference, depth : array_like
+        Depth command and depth [m].
+    heave_velocity, pitch, pitch_rate : array_like
+        w [m/s], theta [rad], q [rad/s].
+    stern_plane, stern_plane_command : array_like
+        Applied angle and controller output [rad].
+    saturation : float, optional
+        Travel limit [rad]; None or ``math.inf`` for none.
+    rate_limit : float, optional
+        Rate limit [rad/s]; None for none.
+    actuator_time_constant : float
+        Actuator lag [s] (the rate limit acts on the lag's input).
+
+    Examples
+    --------
+    >>> t = np.arange(5) * 0.5
+    >>> m = manoeuvre_metrics(t, np.ones(5), t / 2, 0 * t, 0 * t, 0 * t, 0 * t + 0.1,
+    ...                       0 * t + 0.2, saturation=0.2)
+    >>> m.time_in_saturation, m.steady_state_error
+    (2.0, 0.0)
+    """
+    t = np.asarray(time, dtype=float).reshape(-1)
+    arrays = [
+        np.asarray(a, dtype=float).reshape(-1)
+        for a in (
+            reference,
+            depth,
+            heave_velocity,
+            pitch_rate,
+            pitch,
+            stern_plane,
+            stern_plane_command,
+        )
+    ]
+    if t.size < 2 or any(a.shape != t.shape for a in arrays):
+        raise InputError("the series must be 1-D arrays of the length of time, at least 2")
+    sat = math.inf if saturation is None else float(saturation)
+    band = math.inf
+    if rate_limit is not None:
+        dt = float(t[1] - t[0])
+        tau = float(actuator_time_constant)
+        beta = -math.expm1(-dt / tau) if tau > 0.0 else 1.0
+        band = rate_limit * dt / beta
+    r, z, w, q, th, a, u = arrays
+    return nonlinear_metrics(t, r, z, w, q, th, a, u, sat, band)

@@ -29,14 +29,10 @@ from auvdepth.models.nonlinear import NonlinearModel, build_nonlinear_model
 from auvdepth.models.trim import find_trim
 from auvdepth.models.vehicle import Vehicle
 from auvdepth.simulation.inputs import LoadDisturbance, setup_run
-from auvdepth.simulation.linear import readonly, run_record
+from auvdepth.simulation.linear import run_record
 from auvdepth.simulation.loop import EXTERNAL, NONLINEAR, DiscretePlant
-from auvdepth.simulation.nonlinear_results import (
-    NonlinearMetrics,
-    NonlinearResult,
-    manoeuvre_metrics,
-    nonlinear_metrics,
-)
+from auvdepth.simulation.metrics import manoeuvre_metrics, nonlinear_metrics
+from auvdepth.simulation.results import NonlinearMetrics, NonlinearResult, readonly
 from auvdepth.simulation.zoh import GRID_TOLERANCE, split_delay
 from auvdepth.validation import finite, positive
 

@@ -22,10 +22,10 @@ from auvdepth.simulation.linear import (
     DEFAULT_SATURATION,
     LoadDisturbance,
     Reference,
-    SimulationResult,
     discretize_observer,
     simulate,
 )
+from auvdepth.simulation.results import SimulationResult
 
 __all__ = ["disturbance_estimate", "simulate_with_observer"]
 

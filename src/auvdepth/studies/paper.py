@@ -28,7 +28,8 @@ from auvdepth.models.ipdt import IDENTIFICATION_METHODS, PAPER_IPDT, IPDTFit, IP
 from auvdepth.models.paper import PRINTED_TABLE_II
 from auvdepth.models.transfer import TransferFunctionModel, step_response
 from auvdepth.models.vehicle import Vehicle, load_vehicle
-from auvdepth.simulation.linear import SimulationResult, simulate
+from auvdepth.simulation.linear import simulate
+from auvdepth.simulation.results import SimulationResult
 
 __all__ = ["DEFAULT_DEPTH_COMMANDS", "DesignCheck", "PaperStudy", "run_paper_study"]
 

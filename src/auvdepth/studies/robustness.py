@@ -46,8 +46,10 @@ from auvdepth.models.uncertainty import (
     perturbation_factors,
 )
 from auvdepth.models.vehicle import Vehicle, load_vehicle
-from auvdepth.simulation.batch import BatchMetrics, PlantBatch, check_backend, simulate_batch
-from auvdepth.simulation.linear import SimulationResult, simulate
+from auvdepth.simulation.batch import check_backend, simulate_batch
+from auvdepth.simulation.linear import simulate
+from auvdepth.simulation.plants import PlantBatch
+from auvdepth.simulation.results import BatchMetrics, SimulationResult
 from auvdepth.studies.scaleout import Progress, execute, resolve_progress
 from auvdepth.validation import non_negative, positive
 

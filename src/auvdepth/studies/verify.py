@@ -54,13 +54,10 @@ from auvdepth.models.nonlinear import NonlinearModel, build_nonlinear_model
 from auvdepth.models.transfer import TransferFunctionModel
 from auvdepth.models.trim import find_trim, jacobian_at_trim
 from auvdepth.models.vehicle import Vehicle, load_vehicle
-from auvdepth.simulation.linear import SimulationResult, simulate
-from auvdepth.simulation.nonlinear import (
-    NonlinearMetrics,
-    NonlinearResult,
-    manoeuvre_metrics,
-    simulate_nonlinear,
-)
+from auvdepth.simulation.linear import simulate
+from auvdepth.simulation.metrics import manoeuvre_metrics
+from auvdepth.simulation.nonlinear import simulate_nonlinear
+from auvdepth.simulation.results import NonlinearMetrics, NonlinearResult, SimulationResult
 from auvdepth.textformat import json_safe
 from auvdepth.validation import finite, positive
 

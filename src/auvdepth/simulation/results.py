@@ -1,0 +1,523 @@
+"""Results of the simulators: frozen dataclasses with ``to_dict()`` (the series read-only).
+
+:class:`SimulationResult` (the linear simulator, with or without the disturbance observer),
+:class:`BatchMetrics` and :class:`BatchResult` (the batch), :class:`NonlinearMetrics` and
+:class:`NonlinearResult` (the nonlinear simulator)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from auvdepth.errors import OutputError
+from auvdepth.models.controller import ControllerGains
+from auvdepth.simulation.loop import METRIC_NAMES as STEP_METRIC_NAMES
+from auvdepth.textformat import json_number
+
+__all__ = [
+    "METRIC_NAMES",
+    "BatchMetrics",
+    "BatchResult",
+    "NonlinearMetrics",
+    "NonlinearResult",
+    "SimulationResult",
+    "StepMetrics",
+    "readonly",
+    "write_rows",
+]
+
+#: Per-variant metrics of :class:`BatchMetrics`.
+METRIC_NAMES: tuple[str, ...] = (*STEP_METRIC_NAMES, "diverged", "divergence_time")
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Step-response and effort metrics of a depth manoeuvre.
+
+    Attributes
+    ----------
+    rise_time : float or None
+        10 % to 90 % rise time of the last command step [s]; None if not reached.
+    settling_time : float or None
+        Time from the step until the depth stays within 2 % of the step size around the
+        commanded depth [s]; None if it does not settle within the record.
+    overshoot_percent : float or None
+        Peak overshoot past the commanded depth, in percent of the step size [%].
+    peak_stern_plane : float or None
+        Largest applied stern-plane magnitude [rad].
+    iae, ise : float
+        Integral of |e| [m s] and of e^2 [m^2 s] over the record, e = command - depth
+        (trapezoidal rule on the samples).
+    steady_state_error : float
+        Command minus depth at the end of the record [m].
+    time_in_saturation : float or None
+        Time the applied stern-plane angle spends at its travel limit [s] (each sample's
+        held interval is counted); None without a limit.
+    recovery_time : float or None
+        After a load disturbance: time from its onset until the depth stays within 2 % of
+        the peak deviation from its final value [s]; None without a disturbance.
+    """
+
+    rise_time: float | None
+    settling_time: float | None
+    overshoot_percent: float | None
+    peak_stern_plane: float | None
+    iae: float
+    ise: float
+    steady_state_error: float
+    time_in_saturation: float | None
+    recovery_time: float | None = None
+
+    @property
+    def peak_stern_plane_deg(self) -> float | None:
+        """Largest applied stern-plane magnitude [deg]."""
+        return None if self.peak_stern_plane is None else math.degrees(self.peak_stern_plane)
+
+    def to_dict(self) -> dict[str, float | None]:
+        """JSON-ready dictionary; undefined or non-finite values are None."""
+        return {
+            "rise_time": json_number(self.rise_time),
+            "settling_time": json_number(self.settling_time),
+            "overshoot_percent": json_number(self.overshoot_percent),
+            "peak_stern_plane": json_number(self.peak_stern_plane),
+            "peak_stern_plane_deg": json_number(self.peak_stern_plane_deg),
+            "iae": json_number(self.iae),
+            "ise": json_number(self.ise),
+            "steady_state_error": json_number(self.steady_state_error),
+            "time_in_saturation": json_number(self.time_in_saturation),
+            "recovery_time": json_number(self.recovery_time),
+        }
+
+
+def readonly(a: FloatArray) -> FloatArray:
+    """``a``, made read-only (the series of frozen results)."""
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time series and metrics of one closed-loop simulation.
+
+    All series are sampled at ``time`` (t_k = k dt); inputs are held over [t_k, t_{k+1}).
+
+    Attributes
+    ----------
+    time : ndarray
+        Sample times [s].
+    reference : ndarray
+        Depth command r(t_k) [m] (positive down).
+    filtered_reference : ndarray
+        The reference the controller tracks, after the optional pre-filter [m].
+    depth : ndarray
+        Depth z [m], positive down.
+    stern_plane : ndarray
+        Applied stern-plane angle delta_s (after saturation, rate limit and lag) [rad].
+    stern_plane_command : ndarray
+        Controller output, the commanded angle [rad].
+    disturbance : ndarray
+        Input-referred load at the samples [rad] (zeros without one).
+    heave_velocity, pitch, pitch_rate : ndarray or None
+        w [m/s], theta [rad], q [rad/s] of a vehicle model; None for an IPDT or a
+        transfer-function plant, which have no such states.
+    metrics : StepMetrics
+    diverged : bool
+        True if a state left the divergence bound; the series then end at the last sample
+        inside the bound (they are truncated, not padded).
+    loop_stable : bool or None
+        Whether the linear sampled-data loop (limits inactive) is asymptotically stable;
+        None if not checked (very long delay buffers).
+    spectral_radius : float or None
+        Largest closed-loop eigenvalue magnitude of that linear loop [-].
+    messages : tuple of str
+        Notes and warnings about the run.
+    plant_kind : str
+        ``'ipdt'``, ``'linear'`` or ``'transfer_function'``.
+    dt : float
+        Sample time [s].
+    input_delay : float
+        Total input delay simulated [s].
+    """
+
+    time: FloatArray
+    reference: FloatArray
+    filtered_reference: FloatArray
+    depth: FloatArray
+    stern_plane: FloatArray
+    stern_plane_command: FloatArray
+    disturbance: FloatArray
+    heave_velocity: FloatArray | None
+    pitch: FloatArray | None
+    pitch_rate: FloatArray | None
+    metrics: StepMetrics
+    diverged: bool
+    loop_stable: bool | None
+    spectral_radius: float | None
+    messages: tuple[str, ...]
+    plant_kind: str
+    dt: float
+    input_delay: float
+    gains: ControllerGains
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (no time series): metrics, flags, messages, settings."""
+        return {
+            "plant_kind": self.plant_kind,
+            "dt": self.dt,
+            "t_end": float(self.time[-1]),
+            "input_delay": self.input_delay,
+            "gains": self.gains.to_dict(),
+            "diverged": self.diverged,
+            "loop_stable": self.loop_stable,
+            "spectral_radius": json_number(self.spectral_radius),
+            "messages": list(self.messages),
+            "metrics": self.metrics.to_dict(),
+        }
+
+    def csv_columns(self) -> dict[str, FloatArray]:
+        """The CSV columns: time, reference, depth, stern_plane_deg, and for a vehicle
+        heave_velocity, pitch_deg, pitch_rate_deg_s (SI units otherwise)."""
+        cols = {
+            "time": self.time,
+            "reference": self.reference,
+            "depth": self.depth,
+            "stern_plane_deg": np.degrees(self.stern_plane),
+        }
+        w, theta, q = self.heave_velocity, self.pitch, self.pitch_rate
+        if w is not None and theta is not None and q is not None:
+            cols["heave_velocity"] = w
+            cols["pitch_deg"] = np.degrees(theta)
+            cols["pitch_rate_deg_s"] = np.degrees(q)
+        return cols
+
+    def write_csv(self, target: str | os.PathLike[str] | IO[str]) -> None:
+        """Write :meth:`csv_columns` to a path or an open text file.
+
+        Raises
+        ------
+        OutputError
+            If the file cannot be written.
+        """
+        cols = self.csv_columns()
+        rows = np.column_stack(list(cols.values()))
+        if isinstance(target, (str, os.PathLike)):
+            try:
+                with Path(target).open("w", newline="", encoding="utf-8") as fh:
+                    write_rows(fh, list(cols), rows)
+            except OSError as exc:
+                raise OutputError(f"cannot write CSV file {os.fspath(target)!r}: {exc}") from None
+        else:
+            write_rows(target, list(cols), rows)
+
+    def to_csv(self) -> str:
+        """The CSV text of :meth:`write_csv`."""
+        buf = io.StringIO()
+        self.write_csv(buf)
+        return buf.getvalue()
+
+
+def write_rows(fh: IO[str], header: list[str], rows: FloatArray) -> None:
+    """CSV rows (10 significant digits) under ``header``."""
+    writer = csv.writer(fh, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows([[f"{v:.10g}" for v in row] for row in rows.tolist()])
+
+
+@dataclass(frozen=True)
+class BatchMetrics:
+    """Step metrics of N loops, one array entry per variant (NaN: undefined).
+
+    Attributes
+    ----------
+    rise_time, settling_time : ndarray
+        10-90 % rise time and 2 % settling time of the last command step [s]; NaN if not
+        reached within the record.
+    overshoot_percent : ndarray
+        Overshoot past the command [% of the step].
+    peak_stern_plane : ndarray
+        Largest applied stern-plane magnitude [rad].
+    iae, ise : ndarray
+        Integrals of |e| [m s] and e^2 [m^2 s] (trapezoidal rule).
+    steady_state_error : ndarray
+        Command minus depth at the end [m].
+    time_in_saturation : ndarray
+        Time at the travel limit [s]; NaN without a limit.
+    diverged : ndarray of bool
+        The state left the divergence bound (the variant was stopped; other metrics NaN).
+    divergence_time : ndarray
+        When it did [s]; NaN otherwise.
+
+    See :class:`auvdepth.simulation.results.StepMetrics` for the definitions (one definition:
+    :func:`auvdepth.simulation.loop.metrics_update`).
+    """
+
+    rise_time: FloatArray
+    settling_time: FloatArray
+    overshoot_percent: FloatArray
+    peak_stern_plane: FloatArray
+    iae: FloatArray
+    ise: FloatArray
+    steady_state_error: FloatArray
+    time_in_saturation: FloatArray
+    diverged: NDArray[np.bool_]
+    divergence_time: FloatArray
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[BatchMetrics]) -> BatchMetrics:
+        """The metrics of consecutive batches, in order."""
+        return cls(
+            **{name: np.concatenate([getattr(p, name) for p in parts]) for name in METRIC_NAMES}
+        )
+
+    def __len__(self) -> int:
+        return int(self.iae.size)
+
+    def columns(self) -> dict[str, NDArray[Any]]:
+        """The arrays by name (``peak_stern_plane`` [rad]; see also :meth:`step_metrics`)."""
+        return {name: getattr(self, name) for name in METRIC_NAMES}
+
+    def step_metrics(self, index: int) -> StepMetrics:
+        """Variant ``index`` as a :class:`~auvdepth.simulation.results.StepMetrics` (NaN:
+        None)."""
+
+        def opt(name: str) -> float | None:
+            v = float(getattr(self, name)[index])
+            return None if math.isnan(v) else v
+
+        return StepMetrics(
+            rise_time=opt("rise_time"),
+            settling_time=opt("settling_time"),
+            overshoot_percent=opt("overshoot_percent"),
+            peak_stern_plane=opt("peak_stern_plane"),
+            iae=float(self.iae[index]),
+            ise=float(self.ise[index]),
+            steady_state_error=float(self.steady_state_error[index]),
+            time_in_saturation=opt("time_in_saturation"),
+        )
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Metrics of every variant, trajectories of the kept ones, and the depth envelope.
+
+    Attributes
+    ----------
+    time : ndarray, shape (K,)
+        Sample times [s].
+    reference, filtered_reference : ndarray, shape (K,)
+        Depth command and the tracked (pre-filtered) reference [m].
+    metrics : BatchMetrics
+        One entry per variant.
+    kept : ndarray of int, shape (M,)
+        Indices of the variants whose series are kept.
+    depth, stern_plane : ndarray, shape (M, K)
+        Depth [m] and applied stern-plane angle [rad] of the kept variants (NaN after a
+        divergence).
+    envelope_min, envelope_max : ndarray, shape (K,)
+        Smallest and largest depth over the variants still inside the divergence bound
+        at each sample [m] (NaN where none is).
+    backend : str
+        Kernel used.
+    dt : float
+        Sample time [s].
+    messages : tuple of str
+        Notes about the run.
+    """
+
+    time: FloatArray
+    reference: FloatArray
+    filtered_reference: FloatArray
+    metrics: BatchMetrics
+    kept: IntArray
+    depth: FloatArray
+    stern_plane: FloatArray
+    envelope_min: FloatArray
+    envelope_max: FloatArray
+    backend: str
+    dt: float
+    messages: tuple[str, ...] = field(default=())
+
+    @property
+    def size(self) -> int:
+        """Number of variants N."""
+        return len(self.metrics)
+
+
+def _json_series(a: FloatArray) -> list[float | None]:
+    return [v if math.isfinite(v) else None for v in a.tolist()]
+
+
+@dataclass(frozen=True)
+class NonlinearMetrics:
+    """Manoeuvre metrics of a nonlinear run (the last depth command is the step analysed).
+
+    Attributes
+    ----------
+    peak_pitch : float
+        max |theta| [rad].
+    peak_pitch_rate : float
+        max |q| [rad/s].
+    peak_heave_velocity : float
+        max |w| [m/s].
+    peak_stern_plane : float
+        max |delta_s| applied [rad].
+    time_in_saturation : float or None
+        Time the controller commands more than the travel limit, |u_k| >= sat [s] (held
+        intervals counted; with an actuator lag the plane itself only approaches the
+        limit); None without a limit.
+    time_rate_limited : float or None
+        Time the rate limit clips the command [s]; None without a rate limit.
+    settling_time : float or None
+        From the last command until the depth stays within 2 % of the step size of the
+        command [s]; None if it does not settle within the record or the step is zero.
+    overshoot_percent : float or None
+        Peak overshoot past the command, in percent of the step [%]; None for a zero step.
+    rise_time : float or None
+        10 % to 90 % rise time [s]; None if not reached.
+    steady_state_error : float
+        Command minus depth at the end of the record [m].
+    """
+
+    peak_pitch: float
+    peak_pitch_rate: float
+    peak_heave_velocity: float
+    peak_stern_plane: float
+    time_in_saturation: float | None
+    time_rate_limited: float | None
+    settling_time: float | None
+    overshoot_percent: float | None
+    rise_time: float | None
+    steady_state_error: float
+
+    def to_dict(self) -> dict[str, float | None]:
+        """JSON-ready dictionary (None for undefined values), angles also in degrees."""
+        d = {k: json_number(getattr(self, k)) for k in self.__dataclass_fields__}
+        d["peak_pitch_deg"] = json_number(math.degrees(self.peak_pitch))
+        d["peak_stern_plane_deg"] = json_number(math.degrees(self.peak_stern_plane))
+        return d
+
+
+@dataclass(frozen=True)
+class NonlinearResult:
+    """Time series and metrics of one nonlinear closed-loop run.
+
+    Series are sampled at ``time`` (t_k = k dt); inputs are held over [t_k, t_{k+1}).
+
+    Attributes
+    ----------
+    time : ndarray
+        [s].
+    reference : ndarray
+        Depth command [m].
+    depth : ndarray
+        z [m], positive down.
+    stern_plane : ndarray
+        Actuator output delta_s (after travel limit, rate limit and lag; before the
+        input delay) [rad].
+    stern_plane_command : ndarray
+        Controller output [rad].
+    heave_velocity, pitch, pitch_rate : ndarray
+        w [m/s], theta [rad], q [rad/s].
+    method : str
+        Integration method and its settings, e.g. ``'rk4'`` or
+        ``'solve_ivp(DOP853, rtol=1e-10, atol=1e-12)'``.
+    diverged : bool
+        True if the run stopped early (non-finite state, |theta| >= 90 deg or
+        |w| >= 10 u0); the series end at the last valid sample.
+    messages : tuple of str
+    metrics : NonlinearMetrics
+    vehicle, convention : str
+    speed : float
+        u0 [m/s].
+    dt : float
+        Sample and integration step [s].
+    extra_delay : float
+        Input delay [s].
+    saturation : float or None
+        Travel limit used [rad]; None for none.
+    rate_limit : float or None
+        [rad/s].
+    actuator_time_constant : float
+        [s].
+    gains : ControllerGains
+    terms : tuple of str
+        The model's nonlinear terms.
+    backend : str
+        ``'numba'`` or ``'python'``: which implementation of the loop ran (see
+        :data:`BACKENDS`; always ``'python'`` for ``method='solve_ivp'``).
+    """
+
+    time: FloatArray
+    reference: FloatArray
+    depth: FloatArray
+    stern_plane: FloatArray
+    stern_plane_command: FloatArray
+    heave_velocity: FloatArray
+    pitch: FloatArray
+    pitch_rate: FloatArray
+    method: str
+    diverged: bool
+    messages: tuple[str, ...]
+    metrics: NonlinearMetrics
+    vehicle: str
+    convention: str
+    speed: float
+    dt: float
+    extra_delay: float
+    saturation: float | None
+    rate_limit: float | None
+    actuator_time_constant: float
+    gains: ControllerGains
+    terms: tuple[str, ...] = ()
+    backend: str = "python"
+
+    def to_dict(self, include_series: bool = False) -> dict[str, Any]:
+        """JSON-ready dictionary (no NaN or Inf: None); the series only if asked for."""
+        d: dict[str, Any] = {
+            "vehicle": self.vehicle,
+            "convention": self.convention,
+            "speed": self.speed,
+            "method": self.method,
+            "backend": self.backend,
+            "dt": self.dt,
+            "t_end": float(self.time[-1]),
+            "extra_delay": self.extra_delay,
+            "saturation": json_number(self.saturation),
+            "saturation_deg": None
+            if self.saturation is None
+            else json_number(math.degrees(self.saturation)),
+            "rate_limit": json_number(self.rate_limit),
+            "actuator_time_constant": self.actuator_time_constant,
+            "gains": self.gains.to_dict(),
+            "diverged": self.diverged,
+            "messages": list(self.messages),
+            "terms": list(self.terms),
+            "metrics": self.metrics.to_dict(),
+        }
+        if include_series:
+            d["series"] = {
+                name: _json_series(getattr(self, name))
+                for name in (
+                    "time",
+                    "reference",
+                    "depth",
+                    "stern_plane",
+                    "stern_plane_command",
+                    "heave_velocity",
+                    "pitch",
+                    "pitch_rate",
+                )
+            }
+        return d
