@@ -1,56 +1,61 @@
 """The option matrix of the one loop law, through every simulator that runs it.
 
-Every simulator calls :func:`auvdepth.simulation.loop.run_loop` (or, for the numpy batch, the
-same law functions over arrays of lanes); they differ only in the plant. So for every
-combination of the loop's options each pair of implementations must give the same numbers:
+Every simulator runs :func:`auvdepth.simulation.loop.run_loop` (the numpy batch runs the same
+law functions over arrays of lanes); they differ only in the plant. So for every combination
+of the loop's options each pair of implementations must give the same numbers:
 
 * ``simulate`` interpreted (``backend='python'``) vs compiled (``'numba'``): depth, applied and
-  commanded stern plane, every metric;
+  commanded stern plane, pre-filtered reference, vehicle states, every metric;
 * ``simulate_batch`` (numba and numpy kernels) over three plant variants vs a ``simulate`` run
   of each variant: the kept depth and stern-plane series and every metric of each lane;
-* the same two comparisons with a disturbance observer (``simulate_with_observer``, and
-  ``simulate_batch(observer=...)`` lane by lane);
+* the same two comparisons with a disturbance observer (``simulate_with_observer`` python vs
+  numba, and ``simulate_batch(observer=...)`` lane by lane vs ``simulate_with_observer``);
 * ``simulate_nonlinear`` (RK4 of the nonlinear depth plane) interpreted vs compiled.
 
-The reference of each comparison is the other implementation of the same arithmetic, so the
+The reference of each comparison is another implementation of the same arithmetic, so the
 tolerance is rounding: 1e-12 relative, with an absolute floor of 1e-12 times the scale of the
-series (its largest magnitude; for a metric, the scale of the series it is computed from).
-The numba batch lane and the numba ``simulate`` run call the same compiled function on the
-same discretisation: there equality is bit for bit (``assert_array_equal``), whatever the
-position of the lane in the batch and the thread count.
+series (its largest magnitude; for a metric, the scale of the series it comes from). Seen:
+interpreted and compiled runs identical to the bit, the numpy kernel within 1e-13 of the
+scale (summation order of the matrix-vector product). The numba batch lane and the numba
+``simulate`` run call the same compiled function on the same discretisation: there equality
+is bit for bit (``assert_array_equal``), whatever the lane's place in the batch and the
+thread count.
 
 Cases
 -----
-Full factorial over the options that interact inside the law (:func:`control_step`):
-derivative on the measurement / the error (2) x derivative filter off / on (Tf = 0.1 s) (2)
-x integral action with back-calculation / conditional / no anti-windup, or no integral
-action (ki = 0) (4) x travel limit off / on (2) x rate limit off / on (2) x actuator lag
-off / on (2) x limits on the command / on the lag's state (2) = 256 cases.
+Full factorial over the options that interact inside the law (``control_step``): derivative
+on the measurement / the error (2) x derivative filter off / on (Tf = 0.1 s) (2) x integral
+action with back-calculation / conditional / no anti-windup, or no integral action (ki = 0)
+(4) x travel limit off / on (2) x rate limit off / on (2) x actuator lag off / on (2) x
+limits on the command / on the lag's state (2) = 256 cases.
 
 The options that act on the loop from outside the law are the plant (IPDT, linear vehicle
 model, transfer function: 3), the input delay on the sample grid or fractional (dt = 0.05 s,
-extra delay 0.1 s or 0.125 s: 2), the load (none, step, ramp: 3), the pre-filter (none,
-order 1, order 2: 3) and the commands (a step, or [(0, 1), (3, 2)]: 2), 108 combinations;
-case i takes combination (37 i + i // 108) mod 108 (:func:`outer_index`), which gives every
-one of them to at least two cases and every pair of values of any two of the 12 options to
-at least one case (:func:`test_the_cases_cover_every_pair_of_option_values`). The batch has no load input: its
-cases run without the load (the single runs they are compared with too).
+extra delay 0.1 s or 0.125 s: 2), the load (none, step, ramp: 3), the pre-filter (none, order
+1, order 2: 3) and the commands (a 1 m step, or [(0, 1), (3, 2)]: 2): 108 combinations. Case
+i takes combination (37 i + i // 108) mod 108 (:func:`outer_index`): each of the 108 goes to
+at least two cases, and every pair of values of any two of the 12 options meets in at least
+one case (:func:`test_the_cases_cover_every_pair_of_option_values`). The batch has no load
+input: its cases run without the load, and so do the single runs it is compared with. The
+nonlinear runs use the kadam-tiwari vehicle whatever the case's plant.
 
-Tests: 256 x 2 (without / with observer) python-vs-numba ``simulate`` runs; 256 x 2 x 2
-(observer, kernel) batch-vs-``simulate`` runs; 256 nonlinear python-vs-numba runs; 12
-bit-for-bit lane tests (3 plants x observer off / on x 1 or 2 threads, the lane at six
-positions of a 130-lane batch and alone); 27 tests that each option changes the response
-(17 for ``simulate``, 10 for ``simulate_nonlinear``); one coverage test: 1832 in all, about
-30 s on two cores with numba's cache warm.
+Each case checks that its limits act (the travel limit is reached, or the command passes it
+when the lag hides it; the rate limit is reached) and that the anti-windup scheme changes
+the depth when a limit acts on the integral action and is inert to the bit when none does,
+so that no combination silently tests the linear loop; and each option, changed alone from
+the case with every option on, changes the response.
 
-Each case checks that its limits act (the travel limit is reached, the rate limit is reached,
-the command exceeds a limit that the lag hides), that the anti-windup scheme matters when a
-limit acts and is inert bit for bit when none does, so that no combination silently tests the
-linear loop.
+Tests: 512 ``simulate`` python vs numba (256 cases x without / with observer); 1024 batch
+lanes vs single runs (256 x observer x kernel); 256 ``simulate_nonlinear`` python vs numba;
+12 bit-for-bit lanes (3 plants x observer x 1 or 2 threads; the lane at seven places of a
+130-lane batch, three blocks, and alone); 32 single-option changes (17 for ``simulate``, 15
+for ``simulate_nonlinear``); one coverage test. 1837 in all, about 35 s on two shared cores
+with numba's cache warm.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import math
@@ -72,6 +77,26 @@ from auvdepth.simulation.nonlinear import simulate_nonlinear
 from auvdepth.simulation.observer import simulate_with_observer
 
 pytest.importorskip("numba", reason="the compiled loop needs numba (optional extra)")
+
+try:
+    from threadpoolctl import threadpool_limits
+except ImportError:  # pragma: no cover - threadpoolctl comes with auvdepth[fast]
+    threadpool_limits = None
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_blas_thread():
+    """BLAS on one thread for this module. Every run discretises its plant (scipy's expm of
+    a matrix of at most 6 x 6); on two cores shared with other work OpenBLAS's threads made
+    that call 40 times slower (2 ms instead of 0.05 ms) and this module take 130 s instead
+    of 35 s. The numbers do not depend on it. (The simulators import scipy.linalg on first
+    use; it is imported here first, as threadpoolctl limits the libraries already loaded.)"""
+    import scipy.linalg  # noqa: F401
+
+    limit = contextlib.nullcontext() if threadpool_limits is None else threadpool_limits(1, "blas")
+    with limit:
+        yield
+
 
 RTOL = 1e-12
 DT = 0.05  # [s]
@@ -103,14 +128,32 @@ LOOP = {
 # for its transfer function and its nonlinear model)
 NOMINAL_GAIN = {"ipdt": 1.47, "linear": 0.78, "transfer_function": 0.78, "nonlinear": 0.78}
 
-# Plant variants: the first is the single-run plant, the three make the batch.
+# Plant variants: the first is the single-run plant, the three make the batch. The IPDT and
+# transfer-function variants have their own delays, so that with either extra delay a batch
+# mixes lanes with a delay on the sample grid and lanes with a fractional one.
 VEHICLE = load_vehicle("kadam-tiwari")
 _LINEAR = tuple(build_linear_model(VEHICLE, speed=u) for u in (4.11, 3.6, 4.6))  # [m/s]
 PLANTS = {
-    "ipdt": (IPDTModel(1.47, 0.5), IPDTModel(1.2, 0.45), IPDTModel(1.8, 0.55)),
+    "ipdt": (IPDTModel(1.47, 0.5), IPDTModel(1.2, 0.425), IPDTModel(1.8, 0.55)),
     "linear": _LINEAR,
-    "transfer_function": tuple(depth_transfer_function(m, input_delay=0.25) for m in _LINEAR),
+    "transfer_function": tuple(
+        depth_transfer_function(m, input_delay=d)
+        for m, d in zip(_LINEAR, (0.25, 0.2, 0.275), strict=True)
+    ),
 }
+
+
+def total_delay(plant, extra_delay: float) -> float:
+    """The plant's own input delay plus the extra one [s]."""
+    own = getattr(plant, "dead_time", None)
+    if own is None:
+        own = getattr(plant, "input_delay", 0.0)
+    return own + extra_delay
+
+
+def is_fractional(delay: float) -> bool:
+    """A delay that is not a whole number of samples."""
+    return abs(delay / DT - round(delay / DT)) > 1e-9
 
 
 def limits(family: str) -> tuple[float, float]:
@@ -323,10 +366,8 @@ def assert_metrics_equal(actual: dict, desired: dict, scales: dict, label: str) 
 def batch_metrics_dict(metrics, i: int) -> dict:
     """Lane i of a BatchMetrics in the form of StepMetrics (NaN: undefined)."""
     names = [f.name for f in dataclasses.fields(metrics)]
-    d = {
-        n: float(getattr(metrics, n)[i]) for n in names if n not in ("diverged", "divergence_time")
-    }
-    return d
+    skip = ("diverged", "divergence_time")
+    return {n: float(getattr(metrics, n)[i]) for n in names if n not in skip}
 
 
 def run_single(case: Case, plant, backend: str, *, observer: bool, load: bool = True, **kw):
@@ -392,8 +433,9 @@ def test_simulate_python_equals_numba(case, observer):
         dataclasses.asdict(py.metrics), dataclasses.asdict(nb.metrics), scales, case.id
     )
     assert_the_limits_act(case, case.plant, nb.stern_plane, nb.stern_plane_command, case.id)
-    if case.delay == "fractional":
-        assert any("fractional part" in m for m in nb.messages)
+    fractional = any("fractional part" in m for m in nb.messages)
+    assert fractional == (case.delay == "fractional")
+    assert fractional == is_fractional(total_delay(plant, DELAYS[case.delay]))
     alt = run_single(case, plant, "numba", observer=observer, anti_windup=other_anti_windup(case))
     assert_the_anti_windup_acts(case, nb, alt, case.id)
 
@@ -413,6 +455,18 @@ def test_batch_lanes_equal_single_runs(case, observer, backend):
     )  # fmt: skip
     assert res.backend == backend
     np.testing.assert_array_equal(res.kept, np.arange(len(plants)))
+    fractional = sum(is_fractional(total_delay(p, DELAYS[case.delay])) for p in plants)
+    if case.plant != "linear":
+        assert 0 < fractional < len(plants)  # the batch mixes both kinds of delay
+    noted = [m for m in res.messages if "fractional input delay" in m]
+    assert noted == (
+        [
+            f"{fractional} of {len(plants)} variants have a fractional input delay in samples; "
+            "handled exactly (split ZOH step)"
+        ]
+        if fractional
+        else []
+    )
     for i, plant in enumerate(plants):
         single = run_single(case, plant, "numba", observer=observer, load=False)
         label = f"{case.id} lane {i}"
@@ -446,10 +500,10 @@ def test_a_numba_batch_lane_is_the_single_run_bit_for_bit(plant, observer, threa
     single = run_single(case, mine, "numba", observer=observer, load=False)
     assert not single.diverged
     assert_the_limits_act(case, plant, single.stern_plane, single.stern_plane_command, case.id)
-    # 130 lanes are three blocks of 44, 43, 43 lanes (blocks of at most 64, the last one
-    # padded): the lane first, second, at both sides of a block boundary and last; and
-    # alone in a batch of one
-    positions = [0, 1, 43, 44, 87, 129]
+    # 130 lanes run as three blocks of 44 (blocks of at most 64, the last one padded with
+    # two copies of lane 0): the lane first, second, at both sides of both block boundaries
+    # and last; and alone in a batch of one
+    positions = [0, 1, 43, 44, 87, 88, 129]
     lanes = [others[i % 2] for i in range(130)]
     for p in positions:
         lanes[p] = mine
