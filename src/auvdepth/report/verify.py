@@ -29,7 +29,8 @@ from auvdepth.report.html import (
     render_html,
     write_json,
 )
-from auvdepth.simulation.results import NonlinearMetrics, write_rows
+from auvdepth.simulation.metrics import NonlinearMetrics
+from auvdepth.simulation.results import write_rows
 from auvdepth.studies.verify import format_pair, pitch_angle
 
 if TYPE_CHECKING:

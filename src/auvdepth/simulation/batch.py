@@ -35,19 +35,21 @@ from auvdepth.simulation.inputs import Reference, setup_run
 from auvdepth.simulation.linear import DEFAULT_SATURATION, discretize_observer
 from auvdepth.simulation.loop import (
     LINEAR,
-    N_ACCUMULATORS,
     N_CONTROLLER_STATES,
     OBSERVER_Z,
     DiscretePlant,
     LoopCoefficients,
-    MetricSettings,
     control_step,
+    run_lanes_compiled,
+)
+from auvdepth.simulation.metrics import METRIC_NAMES as _STEP_METRICS
+from auvdepth.simulation.metrics import (
+    N_ACCUMULATORS,
+    MetricSettings,
     metrics_finish,
     metrics_start,
     metrics_update,
-    run_lanes_compiled,
 )
-from auvdepth.simulation.loop import METRIC_NAMES as _STEP_METRICS
 from auvdepth.simulation.plants import Plant, PlantBatch
 from auvdepth.simulation.results import BatchMetrics, BatchResult
 from auvdepth.simulation.zoh import GRID_TOLERANCE, BatchDiscretization, discretize_batch

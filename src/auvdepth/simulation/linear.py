@@ -47,13 +47,12 @@ from auvdepth.simulation.loop import (
     LINEAR,
     DiscretePlant,
     LoopCoefficients,
-    MetricSettings,
     run_loop,
     run_loop_compiled,
 )
-from auvdepth.simulation.metrics import step_metrics
+from auvdepth.simulation.metrics import MetricSettings, StepMetrics, step_metrics
 from auvdepth.simulation.plants import Plant, as_state_space
-from auvdepth.simulation.results import SimulationResult, StepMetrics, readonly
+from auvdepth.simulation.results import SimulationResult, readonly
 from auvdepth.simulation.zoh import GRID_TOLERANCE, DelayedZOH, discretize_delayed_zoh
 
 __all__ = [

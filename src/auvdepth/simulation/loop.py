@@ -30,21 +30,22 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from auvdepth.jit import any_nan, compiled, jitable, prange, python_only, select
+from auvdepth.jit import compiled, jitable, prange, python_only, select
 from auvdepth.models.nonlinear import depth_plane_rhs
+from auvdepth.simulation.metrics import (
+    N_ACCUMULATORS,
+    MetricSettings,
+    metrics_finish,
+    metrics_start,
+    metrics_update,
+)
 
 __all__ = [
     "ANTI_WINDUP_CODES",
-    "METRIC_NAMES",
     "DiscretePlant",
     "LoopCoefficients",
-    "MetricSettings",
     "advance",
     "control_step",
-    "metrics_finish",
-    "metrics_start",
-    "metrics_update",
-    "record_metrics",
     "run_lanes",
     "run_loop",
 ]
@@ -64,23 +65,6 @@ LINEAR, NONLINEAR, EXTERNAL = 0, 1, 2
 _I, _D, _S, _A, _V, _Y, _Z = range(7)
 N_CONTROLLER_STATES = 7
 OBSERVER_Z = _Z
-
-#: Per-run metrics, in the order of :func:`metrics_finish`'s output.
-METRIC_NAMES: tuple[str, ...] = (
-    "rise_time",
-    "settling_time",
-    "overshoot_percent",
-    "peak_stern_plane",
-    "iae",
-    "ise",
-    "steady_state_error",
-    "time_in_saturation",
-)
-_RISE, _SETTLE, _OVERSHOOT, _PEAK, _IAE, _ISE, _SSE, _SAT = range(8)
-# streaming accumulators (beyond the ones named above)
-_Y0, _SIZE, _PPREV, _T10, _T90, _PMAX, _JOUT, _DOUT, _DAFTER, _TOUT, _TAFTER = range(8, 19)
-_AEPREV, _SEPREV, _ATLIMIT = range(19, 22)
-N_ACCUMULATORS = 22
 
 
 class LoopCoefficients(NamedTuple):
@@ -129,16 +113,6 @@ class DiscretePlant(NamedTuple):
     bound: float  # divergence bound: |x| (linear), |w| (nonlinear)
 
 
-class MetricSettings(NamedTuple):
-    """What :func:`metrics_update` measures: the step at ``step_index`` to ``final``."""
-
-    step_index: int
-    initial: float  # depth before the step [m]; NaN: the depth at the step
-    final: float  # target [m]
-    band: float  # settling band, fraction of the step [-]
-    saturation_threshold: float  # |a| at or above this counts as saturated [rad]
-
-
 # --------------------------------------------------------------------------- the law
 
 
@@ -184,110 +158,6 @@ def control_step(c: LoopCoefficients, st: Any, i: Any, y: Any, r: Any) -> tuple[
 
 
 # --------------------------------------------------------------------------- metrics
-
-
-@jitable
-def metrics_start(m: Any) -> None:
-    """Reset the accumulators ``m`` (shape (N_ACCUMULATORS,) or (N_ACCUMULATORS, lanes))."""
-    m[:] = 0.0
-    m[_T10] = np.nan
-    m[_T90] = np.nan
-    m[_PMAX] = -np.inf
-    m[_JOUT] = -1.0
-
-
-@jitable
-def _crossing(
-    m: Any, i: Any, slot: int, level: float, p: Any, first: bool, t: float, t0: float
-) -> None:
-    # first time the progress p reaches ``level``, interpolated linearly between samples
-    dp = p - m[_PPREV, i]
-    at = t if first else t0 + (t - t0) * (level - m[_PPREV, i]) / select(dp == 0.0, 1.0, dp)
-    m[slot, i] = select((m[slot, i] != m[slot, i]) & (p >= level), at, m[slot, i])
-
-
-@jitable
-def metrics_update(
-    m: Any, i: Any, ms: MetricSettings, k: int, t: float, t_prev: float, y: Any, e: Any, a: Any
-) -> None:
-    """Add sample k of lane ``i`` at time ``t`` [s] (the previous at ``t_prev``): depth
-    ``y`` [m], error ``e`` = command - depth [m], applied angle ``a`` [rad]."""
-    h = t - t_prev
-    ae = np.abs(e)
-    se = e * e
-    m[_IAE, i] += h * (ae + m[_AEPREV, i])
-    m[_ISE, i] += h * (se + m[_SEPREV, i])
-    m[_AEPREV, i] = ae
-    m[_SEPREV, i] = se
-    m[_SSE, i] = e
-    aa = np.abs(a)
-    m[_PEAK, i] = np.maximum(m[_PEAK, i], aa)
-    m[_SAT, i] += h * m[_ATLIMIT, i]
-    m[_ATLIMIT, i] = select(aa >= ms.saturation_threshold, 1.0, 0.0)
-    k0 = ms.step_index
-    if k == k0:
-        m[_Y0, i] = y if ms.initial != ms.initial else ms.initial + 0.0 * y
-        m[_SIZE, i] = ms.final - m[_Y0, i]
-    if k >= k0:
-        size = m[_SIZE, i]
-        p = (y - m[_Y0, i]) / select(size == 0.0, 1.0, size)  # 0 at the start, 1 at the target
-        if any_nan(m[_T90, i]):  # a crossing still to find (the 10 % one comes first)
-            _crossing(m, i, _T10, 0.1, p, k == k0, t, t_prev)
-            _crossing(m, i, _T90, 0.9, p, k == k0, t, t_prev)
-        m[_PMAX, i] = np.maximum(m[_PMAX, i], p)
-        dev = np.abs(p - 1.0)
-        outside = dev > ms.band
-        after = np.logical_not(outside) & (m[_JOUT, i] == k - 1)
-        m[_DAFTER, i] = select(after, dev, m[_DAFTER, i])
-        m[_TAFTER, i] = select(after, t, m[_TAFTER, i])
-        m[_JOUT, i] = select(outside, k, m[_JOUT, i])
-        m[_DOUT, i] = select(outside, dev, m[_DOUT, i])
-        m[_TOUT, i] = select(outside, t, m[_TOUT, i])
-        m[_PPREV, i] = p
-
-
-@jitable
-def metrics_finish(
-    m: Any, i: Any, ms: MetricSettings, n: int, t_step: float, out: Any, j: Any
-) -> None:
-    """Lane ``i``'s METRIC_NAMES into ``out[j]`` after ``n`` samples (NaN: undefined).
-
-    Rise time 10-90 %, 2 % settling time (from the step at ``t_step`` [s] until the depth
-    stays in the band, interpolated), overshoot [%], peak |a| [rad], IAE [m s] and ISE
-    [m^2 s] by the trapezoidal rule, final error [m], time at the travel limit [s].
-    """
-    defined = (m[_SIZE, i] != 0.0) & (n - ms.step_index >= 2)
-    nan = np.nan
-    out[j, _RISE] = select(defined, m[_T90, i] - m[_T10, i], nan)
-    den = m[_DOUT, i] - m[_DAFTER, i]
-    frac = (m[_DOUT, i] - ms.band) / select(den == 0.0, 1.0, den)
-    s = m[_TOUT, i] + (m[_TAFTER, i] - m[_TOUT, i]) * frac
-    settle = select(m[_JOUT, i] < 0.0, t_step, select(m[_JOUT, i] == n - 1, nan, s)) - t_step
-    out[j, _SETTLE] = select(defined, settle, nan)
-    out[j, _OVERSHOOT] = select(defined, 100.0 * np.maximum(0.0, m[_PMAX, i] - 1.0), nan)
-    out[j, _PEAK] = m[_PEAK, i]
-    out[j, _IAE] = m[_IAE, i] / 2.0
-    out[j, _ISE] = m[_ISE, i] / 2.0
-    out[j, _SSE] = m[_SSE, i]
-    out[j, _SAT] = m[_SAT, i] if math.isfinite(ms.saturation_threshold) else nan + 0.0 * m[_SAT, i]
-
-
-@jitable
-def record_metrics(
-    ms: MetricSettings, time: FloatArray, raw: FloatArray, y: FloatArray, a: FloatArray
-) -> FloatArray:
-    """:func:`metrics_finish` of a whole record (``a`` may be empty: peak 0)."""
-    m = np.empty((N_ACCUMULATORS, 1))
-    metrics_start(m)
-    n = time.shape[0]
-    for k in range(n):
-        ak = a[k] if a.shape[0] > 0 else 0.0
-        metrics_update(
-            m, 0, ms, k, time[k], time[k - 1] if k > 0 else time[0], y[k], raw[k] - y[k], ak
-        )
-    out = np.empty((1, len(METRIC_NAMES)))
-    metrics_finish(m, 0, ms, n, time[min(ms.step_index, n - 1)], out, 0)
-    return out[0]
 
 
 # --------------------------------------------------------------------------- the plant
@@ -535,5 +405,4 @@ def run_lanes(
 
 #: The compiled loop, record metrics and lanes (None without numba).
 run_loop_compiled = compiled(run_loop)
-record_metrics_compiled = compiled(record_metrics)
 run_lanes_compiled = compiled(run_lanes, parallel=True)

@@ -1,27 +1,288 @@
-"""Step-response and effort metrics of a sampled depth record.
+"""Step-response and effort metrics of a depth manoeuvre: one definition, streamed.
 
-:class:`StepMetrics` holds rise time, 2 % settling time, overshoot, peak stern-plane angle,
-IAE, ISE, steady-state error, time in saturation and disturbance recovery time;
-:func:`step_metrics` computes them from sampled series (crossing times interpolated
-linearly between samples) with the streaming accumulator that the batched simulator runs
-inside its loop (:func:`auvdepth.simulation.loop.metrics_update`): one definition.
+:func:`metrics_update` adds one sample to the accumulators of a run (or of an array of
+lanes); every simulator's loop calls it, and :func:`step_metrics` runs it over a stored
+record (crossing times interpolated linearly between samples). :class:`StepMetrics` holds
+rise time, 2 % settling time, overshoot, peak stern-plane angle, IAE, ISE, steady-state
+error, time in saturation and disturbance recovery time; :class:`NonlinearMetrics` the
+manoeuvre measures of :func:`manoeuvre_metrics` (peak pitch, time at the limits, ...).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from auvdepth.errors import InputError
-from auvdepth.jit import numba_available
-from auvdepth.simulation.loop import MetricSettings, record_metrics, record_metrics_compiled
-from auvdepth.simulation.results import NonlinearMetrics, StepMetrics
+from auvdepth.jit import any_nan, compiled, jitable, numba_available, select
 from auvdepth.simulation.zoh import GRID_TOLERANCE
+from auvdepth.textformat import json_number
 from auvdepth.validation import finite, positive
 
-__all__ = ["manoeuvre_metrics", "nonlinear_metrics", "step_metrics"]
+__all__ = [
+    "METRIC_NAMES",
+    "N_ACCUMULATORS",
+    "MetricSettings",
+    "NonlinearMetrics",
+    "StepMetrics",
+    "manoeuvre_metrics",
+    "metrics_finish",
+    "metrics_start",
+    "metrics_update",
+    "nonlinear_metrics",
+    "record_metrics",
+    "step_metrics",
+]
+
+
+#: Per-run metrics, in the order of :func:`metrics_finish`'s output.
+METRIC_NAMES: tuple[str, ...] = (
+    "rise_time",
+    "settling_time",
+    "overshoot_percent",
+    "peak_stern_plane",
+    "iae",
+    "ise",
+    "steady_state_error",
+    "time_in_saturation",
+)
+
+_RISE, _SETTLE, _OVERSHOOT, _PEAK, _IAE, _ISE, _SSE, _SAT = range(8)
+
+# streaming accumulators (beyond the ones named above)
+_Y0, _SIZE, _PPREV, _T10, _T90, _PMAX, _JOUT, _DOUT, _DAFTER, _TOUT, _TAFTER = range(8, 19)
+
+_AEPREV, _SEPREV, _ATLIMIT = range(19, 22)
+
+N_ACCUMULATORS = 22
+
+
+class MetricSettings(NamedTuple):
+    """What :func:`metrics_update` measures: the step at ``step_index`` to ``final``."""
+
+    step_index: int
+    initial: float  # depth before the step [m]; NaN: the depth at the step
+    final: float  # target [m]
+    band: float  # settling band, fraction of the step [-]
+    saturation_threshold: float  # |a| at or above this counts as saturated [rad]
+
+
+@jitable
+def metrics_start(m: Any) -> None:
+    """Reset the accumulators ``m`` (shape (N_ACCUMULATORS,) or (N_ACCUMULATORS, lanes))."""
+    m[:] = 0.0
+    m[_T10] = np.nan
+    m[_T90] = np.nan
+    m[_PMAX] = -np.inf
+    m[_JOUT] = -1.0
+
+
+@jitable
+def _crossing(
+    m: Any, i: Any, slot: int, level: float, p: Any, first: bool, t: float, t0: float
+) -> None:
+    # first time the progress p reaches ``level``, interpolated linearly between samples
+    dp = p - m[_PPREV, i]
+    at = t if first else t0 + (t - t0) * (level - m[_PPREV, i]) / select(dp == 0.0, 1.0, dp)
+    m[slot, i] = select((m[slot, i] != m[slot, i]) & (p >= level), at, m[slot, i])
+
+
+@jitable
+def metrics_update(
+    m: Any, i: Any, ms: MetricSettings, k: int, t: float, t_prev: float, y: Any, e: Any, a: Any
+) -> None:
+    """Add sample k of lane ``i`` at time ``t`` [s] (the previous at ``t_prev``): depth
+    ``y`` [m], error ``e`` = command - depth [m], applied angle ``a`` [rad]."""
+    h = t - t_prev
+    ae = np.abs(e)
+    se = e * e
+    m[_IAE, i] += h * (ae + m[_AEPREV, i])
+    m[_ISE, i] += h * (se + m[_SEPREV, i])
+    m[_AEPREV, i] = ae
+    m[_SEPREV, i] = se
+    m[_SSE, i] = e
+    aa = np.abs(a)
+    m[_PEAK, i] = np.maximum(m[_PEAK, i], aa)
+    m[_SAT, i] += h * m[_ATLIMIT, i]
+    m[_ATLIMIT, i] = select(aa >= ms.saturation_threshold, 1.0, 0.0)
+    k0 = ms.step_index
+    if k == k0:
+        m[_Y0, i] = y if ms.initial != ms.initial else ms.initial + 0.0 * y
+        m[_SIZE, i] = ms.final - m[_Y0, i]
+    if k >= k0:
+        size = m[_SIZE, i]
+        p = (y - m[_Y0, i]) / select(size == 0.0, 1.0, size)  # 0 at the start, 1 at the target
+        if any_nan(m[_T90, i]):  # a crossing still to find (the 10 % one comes first)
+            _crossing(m, i, _T10, 0.1, p, k == k0, t, t_prev)
+            _crossing(m, i, _T90, 0.9, p, k == k0, t, t_prev)
+        m[_PMAX, i] = np.maximum(m[_PMAX, i], p)
+        dev = np.abs(p - 1.0)
+        outside = dev > ms.band
+        after = np.logical_not(outside) & (m[_JOUT, i] == k - 1)
+        m[_DAFTER, i] = select(after, dev, m[_DAFTER, i])
+        m[_TAFTER, i] = select(after, t, m[_TAFTER, i])
+        m[_JOUT, i] = select(outside, k, m[_JOUT, i])
+        m[_DOUT, i] = select(outside, dev, m[_DOUT, i])
+        m[_TOUT, i] = select(outside, t, m[_TOUT, i])
+        m[_PPREV, i] = p
+
+
+@jitable
+def metrics_finish(
+    m: Any, i: Any, ms: MetricSettings, n: int, t_step: float, out: Any, j: Any
+) -> None:
+    """Lane ``i``'s METRIC_NAMES into ``out[j]`` after ``n`` samples (NaN: undefined).
+
+    Rise time 10-90 %, 2 % settling time (from the step at ``t_step`` [s] until the depth
+    stays in the band, interpolated), overshoot [%], peak |a| [rad], IAE [m s] and ISE
+    [m^2 s] by the trapezoidal rule, final error [m], time at the travel limit [s].
+    """
+    defined = (m[_SIZE, i] != 0.0) & (n - ms.step_index >= 2)
+    nan = np.nan
+    out[j, _RISE] = select(defined, m[_T90, i] - m[_T10, i], nan)
+    den = m[_DOUT, i] - m[_DAFTER, i]
+    frac = (m[_DOUT, i] - ms.band) / select(den == 0.0, 1.0, den)
+    s = m[_TOUT, i] + (m[_TAFTER, i] - m[_TOUT, i]) * frac
+    settle = select(m[_JOUT, i] < 0.0, t_step, select(m[_JOUT, i] == n - 1, nan, s)) - t_step
+    out[j, _SETTLE] = select(defined, settle, nan)
+    out[j, _OVERSHOOT] = select(defined, 100.0 * np.maximum(0.0, m[_PMAX, i] - 1.0), nan)
+    out[j, _PEAK] = m[_PEAK, i]
+    out[j, _IAE] = m[_IAE, i] / 2.0
+    out[j, _ISE] = m[_ISE, i] / 2.0
+    out[j, _SSE] = m[_SSE, i]
+    out[j, _SAT] = m[_SAT, i] if math.isfinite(ms.saturation_threshold) else nan + 0.0 * m[_SAT, i]
+
+
+@jitable
+def record_metrics(
+    ms: MetricSettings, time: FloatArray, raw: FloatArray, y: FloatArray, a: FloatArray
+) -> FloatArray:
+    """:func:`metrics_finish` of a whole record (``a`` may be empty: peak 0)."""
+    m = np.empty((N_ACCUMULATORS, 1))
+    metrics_start(m)
+    n = time.shape[0]
+    for k in range(n):
+        ak = a[k] if a.shape[0] > 0 else 0.0
+        metrics_update(
+            m, 0, ms, k, time[k], time[k - 1] if k > 0 else time[0], y[k], raw[k] - y[k], ak
+        )
+    out = np.empty((1, len(METRIC_NAMES)))
+    metrics_finish(m, 0, ms, n, time[min(ms.step_index, n - 1)], out, 0)
+    return out[0]
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Step-response and effort metrics of a depth manoeuvre.
+
+    Attributes
+    ----------
+    rise_time : float or None
+        10 % to 90 % rise time of the last command step [s]; None if not reached.
+    settling_time : float or None
+        Time from the step until the depth stays within 2 % of the step size around the
+        commanded depth [s]; None if it does not settle within the record.
+    overshoot_percent : float or None
+        Peak overshoot past the commanded depth, in percent of the step size [%].
+    peak_stern_plane : float or None
+        Largest applied stern-plane magnitude [rad].
+    iae, ise : float
+        Integral of |e| [m s] and of e^2 [m^2 s] over the record, e = command - depth
+        (trapezoidal rule on the samples).
+    steady_state_error : float
+        Command minus depth at the end of the record [m].
+    time_in_saturation : float or None
+        Time the applied stern-plane angle spends at its travel limit [s] (each sample's
+        held interval is counted); None without a limit.
+    recovery_time : float or None
+        After a load disturbance: time from its onset until the depth stays within 2 % of
+        the peak deviation from its final value [s]; None without a disturbance.
+    """
+
+    rise_time: float | None
+    settling_time: float | None
+    overshoot_percent: float | None
+    peak_stern_plane: float | None
+    iae: float
+    ise: float
+    steady_state_error: float
+    time_in_saturation: float | None
+    recovery_time: float | None = None
+
+    @property
+    def peak_stern_plane_deg(self) -> float | None:
+        """Largest applied stern-plane magnitude [deg]."""
+        return None if self.peak_stern_plane is None else math.degrees(self.peak_stern_plane)
+
+    def to_dict(self) -> dict[str, float | None]:
+        """JSON-ready dictionary; undefined or non-finite values are None."""
+        return {
+            "rise_time": json_number(self.rise_time),
+            "settling_time": json_number(self.settling_time),
+            "overshoot_percent": json_number(self.overshoot_percent),
+            "peak_stern_plane": json_number(self.peak_stern_plane),
+            "peak_stern_plane_deg": json_number(self.peak_stern_plane_deg),
+            "iae": json_number(self.iae),
+            "ise": json_number(self.ise),
+            "steady_state_error": json_number(self.steady_state_error),
+            "time_in_saturation": json_number(self.time_in_saturation),
+            "recovery_time": json_number(self.recovery_time),
+        }
+
+
+@dataclass(frozen=True)
+class NonlinearMetrics:
+    """Manoeuvre metrics of a nonlinear run (the last depth command is the step analysed).
+
+    Attributes
+    ----------
+    peak_pitch : float
+        max |theta| [rad].
+    peak_pitch_rate : float
+        max |q| [rad/s].
+    peak_heave_velocity : float
+        max |w| [m/s].
+    peak_stern_plane : float
+        max |delta_s| applied [rad].
+    time_in_saturation : float or None
+        Time the controller commands more than the travel limit, |u_k| >= sat [s] (held
+        intervals counted; with an actuator lag the plane itself only approaches the
+        limit); None without a limit.
+    time_rate_limited : float or None
+        Time the rate limit clips the command [s]; None without a rate limit.
+    settling_time : float or None
+        From the last command until the depth stays within 2 % of the step size of the
+        command [s]; None if it does not settle within the record or the step is zero.
+    overshoot_percent : float or None
+        Peak overshoot past the command, in percent of the step [%]; None for a zero step.
+    rise_time : float or None
+        10 % to 90 % rise time [s]; None if not reached.
+    steady_state_error : float
+        Command minus depth at the end of the record [m].
+    """
+
+    peak_pitch: float
+    peak_pitch_rate: float
+    peak_heave_velocity: float
+    peak_stern_plane: float
+    time_in_saturation: float | None
+    time_rate_limited: float | None
+    settling_time: float | None
+    overshoot_percent: float | None
+    rise_time: float | None
+    steady_state_error: float
+
+    def to_dict(self) -> dict[str, float | None]:
+        """JSON-ready dictionary (None for undefined values), angles also in degrees."""
+        d = {k: json_number(getattr(self, k)) for k in self.__dataclass_fields__}
+        d["peak_pitch_deg"] = json_number(math.degrees(self.peak_pitch))
+        d["peak_stern_plane_deg"] = json_number(math.degrees(self.peak_stern_plane))
+        return d
+
 
 FloatArray = NDArray[np.float64]
 
@@ -258,3 +519,6 @@ def manoeuvre_metrics(
         band = rate_limit * dt / beta
     r, z, w, q, th, a, u = arrays
     return nonlinear_metrics(t, r, z, w, q, th, a, u, sat, band)
+
+
+record_metrics_compiled = compiled(record_metrics)

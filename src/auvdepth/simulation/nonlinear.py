@@ -31,8 +31,8 @@ from auvdepth.models.vehicle import Vehicle
 from auvdepth.simulation.inputs import LoadDisturbance, setup_run
 from auvdepth.simulation.linear import run_record
 from auvdepth.simulation.loop import EXTERNAL, NONLINEAR, DiscretePlant
-from auvdepth.simulation.metrics import manoeuvre_metrics, nonlinear_metrics
-from auvdepth.simulation.results import NonlinearMetrics, NonlinearResult, readonly
+from auvdepth.simulation.metrics import NonlinearMetrics, manoeuvre_metrics, nonlinear_metrics
+from auvdepth.simulation.results import NonlinearResult, readonly
 from auvdepth.simulation.zoh import GRID_TOLERANCE, split_delay
 from auvdepth.validation import finite, positive
 

@@ -20,17 +20,16 @@ from numpy.typing import NDArray
 
 from auvdepth.errors import OutputError
 from auvdepth.models.controller import ControllerGains
-from auvdepth.simulation.loop import METRIC_NAMES as STEP_METRIC_NAMES
+from auvdepth.simulation.metrics import METRIC_NAMES as STEP_METRIC_NAMES
+from auvdepth.simulation.metrics import NonlinearMetrics, StepMetrics
 from auvdepth.textformat import json_number
 
 __all__ = [
     "METRIC_NAMES",
     "BatchMetrics",
     "BatchResult",
-    "NonlinearMetrics",
     "NonlinearResult",
     "SimulationResult",
-    "StepMetrics",
     "readonly",
     "write_rows",
 ]
@@ -40,65 +39,6 @@ METRIC_NAMES: tuple[str, ...] = (*STEP_METRIC_NAMES, "diverged", "divergence_tim
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-
-@dataclass(frozen=True)
-class StepMetrics:
-    """Step-response and effort metrics of a depth manoeuvre.
-
-    Attributes
-    ----------
-    rise_time : float or None
-        10 % to 90 % rise time of the last command step [s]; None if not reached.
-    settling_time : float or None
-        Time from the step until the depth stays within 2 % of the step size around the
-        commanded depth [s]; None if it does not settle within the record.
-    overshoot_percent : float or None
-        Peak overshoot past the commanded depth, in percent of the step size [%].
-    peak_stern_plane : float or None
-        Largest applied stern-plane magnitude [rad].
-    iae, ise : float
-        Integral of |e| [m s] and of e^2 [m^2 s] over the record, e = command - depth
-        (trapezoidal rule on the samples).
-    steady_state_error : float
-        Command minus depth at the end of the record [m].
-    time_in_saturation : float or None
-        Time the applied stern-plane angle spends at its travel limit [s] (each sample's
-        held interval is counted); None without a limit.
-    recovery_time : float or None
-        After a load disturbance: time from its onset until the depth stays within 2 % of
-        the peak deviation from its final value [s]; None without a disturbance.
-    """
-
-    rise_time: float | None
-    settling_time: float | None
-    overshoot_percent: float | None
-    peak_stern_plane: float | None
-    iae: float
-    ise: float
-    steady_state_error: float
-    time_in_saturation: float | None
-    recovery_time: float | None = None
-
-    @property
-    def peak_stern_plane_deg(self) -> float | None:
-        """Largest applied stern-plane magnitude [deg]."""
-        return None if self.peak_stern_plane is None else math.degrees(self.peak_stern_plane)
-
-    def to_dict(self) -> dict[str, float | None]:
-        """JSON-ready dictionary; undefined or non-finite values are None."""
-        return {
-            "rise_time": json_number(self.rise_time),
-            "settling_time": json_number(self.settling_time),
-            "overshoot_percent": json_number(self.overshoot_percent),
-            "peak_stern_plane": json_number(self.peak_stern_plane),
-            "peak_stern_plane_deg": json_number(self.peak_stern_plane_deg),
-            "iae": json_number(self.iae),
-            "ise": json_number(self.ise),
-            "steady_state_error": json_number(self.steady_state_error),
-            "time_in_saturation": json_number(self.time_in_saturation),
-            "recovery_time": json_number(self.recovery_time),
-        }
 
 
 def readonly(a: FloatArray) -> FloatArray:
@@ -259,8 +199,8 @@ class BatchMetrics:
     divergence_time : ndarray
         When it did [s]; NaN otherwise.
 
-    See :class:`auvdepth.simulation.results.StepMetrics` for the definitions (one definition:
-    :func:`auvdepth.simulation.loop.metrics_update`).
+    See :class:`auvdepth.simulation.metrics.StepMetrics` for the definitions (one definition:
+    :func:`auvdepth.simulation.metrics.metrics_update`).
     """
 
     rise_time: FloatArray
@@ -289,7 +229,7 @@ class BatchMetrics:
         return {name: getattr(self, name) for name in METRIC_NAMES}
 
     def step_metrics(self, index: int) -> StepMetrics:
-        """Variant ``index`` as a :class:`~auvdepth.simulation.results.StepMetrics` (NaN:
+        """Variant ``index`` as a :class:`~auvdepth.simulation.metrics.StepMetrics` (NaN:
         None)."""
 
         def opt(name: str) -> float | None:
@@ -357,56 +297,6 @@ class BatchResult:
 
 def _json_series(a: FloatArray) -> list[float | None]:
     return [v if math.isfinite(v) else None for v in a.tolist()]
-
-
-@dataclass(frozen=True)
-class NonlinearMetrics:
-    """Manoeuvre metrics of a nonlinear run (the last depth command is the step analysed).
-
-    Attributes
-    ----------
-    peak_pitch : float
-        max |theta| [rad].
-    peak_pitch_rate : float
-        max |q| [rad/s].
-    peak_heave_velocity : float
-        max |w| [m/s].
-    peak_stern_plane : float
-        max |delta_s| applied [rad].
-    time_in_saturation : float or None
-        Time the controller commands more than the travel limit, |u_k| >= sat [s] (held
-        intervals counted; with an actuator lag the plane itself only approaches the
-        limit); None without a limit.
-    time_rate_limited : float or None
-        Time the rate limit clips the command [s]; None without a rate limit.
-    settling_time : float or None
-        From the last command until the depth stays within 2 % of the step size of the
-        command [s]; None if it does not settle within the record or the step is zero.
-    overshoot_percent : float or None
-        Peak overshoot past the command, in percent of the step [%]; None for a zero step.
-    rise_time : float or None
-        10 % to 90 % rise time [s]; None if not reached.
-    steady_state_error : float
-        Command minus depth at the end of the record [m].
-    """
-
-    peak_pitch: float
-    peak_pitch_rate: float
-    peak_heave_velocity: float
-    peak_stern_plane: float
-    time_in_saturation: float | None
-    time_rate_limited: float | None
-    settling_time: float | None
-    overshoot_percent: float | None
-    rise_time: float | None
-    steady_state_error: float
-
-    def to_dict(self) -> dict[str, float | None]:
-        """JSON-ready dictionary (None for undefined values), angles also in degrees."""
-        d = {k: json_number(getattr(self, k)) for k in self.__dataclass_fields__}
-        d["peak_pitch_deg"] = json_number(math.degrees(self.peak_pitch))
-        d["peak_stern_plane_deg"] = json_number(math.degrees(self.peak_stern_plane))
-        return d
 
 
 @dataclass(frozen=True)

@@ -84,7 +84,7 @@ class LoadRejectionRow:
         Integral of |error| over the run [m s].
     recovery_time : float or None
         From the load onset until the depth stays within 2 % of the peak deviation from its
-        final value [s] (:class:`auvdepth.simulation.results.StepMetrics`); None if it does not
+        final value [s] (:class:`auvdepth.simulation.metrics.StepMetrics`); None if it does not
         recover.
     peak_error : float
         Largest |error| from the load onset on [m].

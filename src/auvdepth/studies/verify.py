@@ -55,9 +55,9 @@ from auvdepth.models.transfer import TransferFunctionModel
 from auvdepth.models.trim import find_trim, jacobian_at_trim
 from auvdepth.models.vehicle import Vehicle, load_vehicle
 from auvdepth.simulation.linear import simulate
-from auvdepth.simulation.metrics import manoeuvre_metrics
+from auvdepth.simulation.metrics import NonlinearMetrics, manoeuvre_metrics
 from auvdepth.simulation.nonlinear import simulate_nonlinear
-from auvdepth.simulation.results import NonlinearMetrics, NonlinearResult, SimulationResult
+from auvdepth.simulation.results import NonlinearResult, SimulationResult
 from auvdepth.textformat import json_safe
 from auvdepth.validation import finite, positive
 
