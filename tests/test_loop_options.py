@@ -49,14 +49,15 @@ Tests: 512 ``simulate`` python vs numba (256 cases x without / with observer); 1
 lanes vs single runs (256 x observer x kernel); 256 ``simulate_nonlinear`` python vs numba;
 12 bit-for-bit lanes (3 plants x observer x 1 or 2 threads; the lane at seven places of a
 130-lane batch, three blocks, and alone); 32 single-option changes (17 for ``simulate``, 15
-for ``simulate_nonlinear``); one coverage test. 1837 in all, about 35 s on two shared cores
-with numba's cache warm.
+for ``simulate_nonlinear``); one coverage test. 1837 in all: about 32 s with numba's cache
+warm on two cores shared with other jobs (compiling the loop first takes another 30 s).
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import itertools
 import math
 from dataclasses import dataclass
@@ -379,6 +380,12 @@ def run_single(case: Case, plant, backend: str, *, observer: bool, load: bool = 
     return simulate(plant, case.gains(), backend=backend, **kwargs)
 
 
+@functools.cache
+def batch_reference(case: Case, lane: int, observer: bool):
+    """The numba single run of a batch lane (no load), shared by the two kernels' tests."""
+    return run_single(case, PLANTS[case.plant][lane], "numba", observer=observer, load=False)
+
+
 # --------------------------------------------------------------------------- the limits act
 
 
@@ -467,8 +474,8 @@ def test_batch_lanes_equal_single_runs(case, observer, backend):
         if fractional
         else []
     )
-    for i, plant in enumerate(plants):
-        single = run_single(case, plant, "numba", observer=observer, load=False)
+    for i in range(len(plants)):
+        single = batch_reference(case, i, observer)
         label = f"{case.id} lane {i}"
         assert not single.diverged and not res.metrics.diverged[i], label
         assert_series_equal(res.depth[i], single.depth, f"{label} depth")
