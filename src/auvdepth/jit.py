@@ -24,7 +24,6 @@ __all__ = [
     "compiled",
     "jitable",
     "numba_available",
-    "prange",
     "python_only",
     "select",
 ]
@@ -37,9 +36,6 @@ try:
     from numba.extending import overload, register_jitable
 except ImportError:  # pragma: no cover - exercised in the no-numba test environment
     numba = None
-
-#: ``numba.prange`` (threads in a compiled function), ``range`` without numba.
-prange: Any = range if numba is None else numba.prange
 
 
 def numba_available() -> bool:
@@ -100,9 +96,9 @@ def python_only(fn: F) -> F:
     return fn
 
 
-def compiled(fn: F, parallel: bool = False) -> F | None:
+def compiled(fn: F) -> F | None:
     """The numba-compiled ``fn`` (lazy: compiled on the first call), or None without numba."""
     if numba is None:
         return None
     cache = os.environ.get("AUVDEPTH_NUMBA_CACHE", "1") != "0"
-    return numba.njit(cache=cache, nogil=True, parallel=parallel, error_model="numpy")(fn)
+    return numba.njit(cache=cache, nogil=True, error_model="numpy")(fn)

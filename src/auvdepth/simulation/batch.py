@@ -10,9 +10,9 @@ the variants at each sample) is accumulated on the fly. Memory is O(N + kept * s
 A variant whose state leaves the divergence bound is stopped there and flagged
 (``diverged``, ``divergence_time``); its other metrics are NaN.
 
-Two kernels: ``'numba'`` runs the compiled loop once per variant, threads over blocks of
-variants (:func:`auvdepth.simulation.loop.run_lanes`); ``'numpy'`` runs the same law
-functions over arrays of variants. One variant's numbers never depend on the rest of the
+Two kernels: ``'numba'`` runs the compiled loop (:func:`auvdepth.simulation.loop.run_loop`)
+on blocks of variants, the blocks on threads; ``'numpy'`` runs the same law functions over
+arrays of variants. One variant's numbers never depend on the rest of the
 batch, the blocks or the threads.
 """
 
@@ -40,7 +40,7 @@ from auvdepth.simulation.loop import (
     DiscretePlant,
     LoopCoefficients,
     control_step,
-    run_lanes_compiled,
+    run_loop_compiled,
 )
 from auvdepth.simulation.metrics import METRIC_NAMES as _STEP_METRICS
 from auvdepth.simulation.metrics import (
@@ -132,7 +132,7 @@ def _numpy_lanes(
     metrics: FloatArray,
     samples: IntArray,
 ) -> None:
-    """:func:`~auvdepth.simulation.loop.run_lanes` with the law over arrays of variants."""
+    """The loop of every variant with the law over arrays of variants (the numpy kernel)."""
     N, n = disc.gamma0.shape
     K = reference.size
     steps, nq = disc.delay_steps, c.ob_delay_steps
@@ -190,9 +190,10 @@ def _numba_lanes(
     samples: IntArray,
     threads: int,
 ) -> FloatArray:
-    """The compiled :func:`~auvdepth.simulation.loop.run_lanes` over blocks of variants
-    (lanes last, padded to whole blocks with copies of variant 0); returns the envelopes."""
-    import numba
+    """The compiled :func:`~auvdepth.simulation.loop.run_loop` over blocks of variants (lanes
+    last, padded to whole blocks with copies of variant 0), the blocks on ``threads``
+    threads (the compiled loop releases the GIL); returns the envelopes."""
+    from concurrent.futures import ThreadPoolExecutor
 
     N, n = disc.gamma0.shape
     blocks = max(1, -(-N // 64))  # lanes of a block stay in cache
@@ -203,22 +204,29 @@ def _numba_lanes(
         b = a[lane].reshape(blocks, width, *a.shape[1:])
         return np.ascontiguousarray(np.moveaxis(b, 1, -1))
 
-    slots = np.where(np.arange(blocks * width) < N, keep_slot[lane], -1)
-    plant = DiscretePlant(
-        LINEAR, output_index, by_block(disc.delay_steps), by_block(disc.delay_fraction),
-        setup.dt, by_block(disc.phi), by_block(disc.gamma0), by_block(disc.gamma1),
-        np.zeros((0, n)), np.zeros((0, 0)), np.zeros(0), setup.divergence_bound,
-    )  # fmt: skip
+    slots = np.where(np.arange(blocks * width) < N, keep_slot[lane], -1).reshape(blocks, width)
+    steps, frac = by_block(disc.delay_steps), by_block(disc.delay_fraction)
+    phi, g0, g1 = by_block(disc.phi), by_block(disc.gamma0), by_block(disc.gamma1)
     K = setup.time.size
     envelope = np.empty((blocks, 2, K))
     envelope[:, 0], envelope[:, 1] = np.inf, -np.inf
     block_metrics = np.empty((blocks, width, metrics.shape[1]))
     block_samples = np.empty((blocks, width), dtype=np.int64)
-    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
-    run_lanes_compiled(  # type: ignore[misc]
-        plant, setup.coeffs, setup.reference, setup.raw_reference, setup.time, ms,
-        slots.reshape(blocks, width), depth, applied, envelope, block_metrics, block_samples,
-    )  # fmt: skip
+    no_states, no_rows = np.zeros((0, K, n)), np.zeros((0, K))
+
+    def run_block(b: int) -> None:
+        plant = DiscretePlant(
+            LINEAR, output_index, steps[b], frac[b], setup.dt, phi[b], g0[b], g1[b],
+            np.zeros((0, n)), np.zeros((0, 0)), np.zeros(0), setup.divergence_bound,
+        )  # fmt: skip
+        run_loop_compiled(  # type: ignore[misc]
+            plant, setup.coeffs, setup.reference, setup.raw_reference, setup.time, ms, None,
+            np.zeros((n, width)), slots[b], no_states, depth, no_rows, applied, envelope[b],
+            block_metrics[b], block_samples[b],
+        )  # fmt: skip
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        list(pool.map(run_block, range(blocks)))
     metrics[:] = block_metrics.reshape(-1, metrics.shape[1])[:N]
     samples[:] = block_samples.reshape(-1)[:N]
     return envelope

@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from auvdepth.jit import compiled, jitable, prange, python_only, select
+from auvdepth.jit import compiled, jitable, python_only, select
 from auvdepth.models.nonlinear import depth_plane_rhs
 from auvdepth.simulation.metrics import (
     N_ACCUMULATORS,
@@ -46,7 +46,6 @@ __all__ = [
     "LoopCoefficients",
     "advance",
     "control_step",
-    "run_lanes",
     "run_loop",
 ]
 
@@ -369,40 +368,5 @@ def run_loop(
             metrics_finish(acc, li, ms, m, time[min(ms.step_index, m - 1)], metrics, li)
 
 
-def run_lanes(
-    plant: DiscretePlant,
-    c: LoopCoefficients,
-    reference: FloatArray,
-    raw_reference: FloatArray,
-    time: FloatArray,
-    ms: MetricSettings,
-    keep_slot: IntArray,
-    depth: FloatArray,
-    applied: FloatArray,
-    envelope: FloatArray,
-    metrics: FloatArray,
-    samples: IntArray,
-) -> None:
-    """:func:`run_loop` from rest for blocks of lanes: ``plant``'s arrays and the outputs
-    have a leading block axis (``plant.phi`` (blocks, nx, nx, width), ``metrics`` (blocks,
-    width, 8), ...). Compiled with ``prange`` over the blocks; block b keeps the envelope
-    ``envelope[b]``. A lane's numbers do not depend on the blocks or the threads."""
-    n_blocks, nx, width = plant.gamma0.shape
-    x0 = np.zeros((nx, width))
-    no_rows = np.zeros((0, time.shape[0]))
-    no_states = np.zeros((0, time.shape[0], nx))
-    for b in prange(n_blocks):
-        block = DiscretePlant(
-            plant.kind, plant.output_index, plant.delay_steps[b], plant.delay_fraction[b],
-            plant.dt, plant.phi[b], plant.gamma0[b], plant.gamma1[b], plant.load, plant.rhs,
-            plant.load_step, plant.bound,
-        )  # fmt: skip
-        run_loop(
-            block, c, reference, raw_reference, time, ms, None, x0, keep_slot[b], no_states,
-            depth, no_rows, applied, envelope[b], metrics[b], samples[b],
-        )  # fmt: skip
-
-
-#: The compiled loop, record metrics and lanes (None without numba).
+#: The compiled loop (None without numba); it releases the GIL, so threads run it in parallel.
 run_loop_compiled = compiled(run_loop)
-run_lanes_compiled = compiled(run_lanes, parallel=True)
