@@ -18,7 +18,6 @@ batch, the blocks or the threads.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 from collections.abc import Sequence
@@ -52,11 +51,10 @@ from auvdepth.simulation.metrics import (
 )
 from auvdepth.simulation.plants import Plant, PlantBatch
 from auvdepth.simulation.results import BatchMetrics, BatchResult
-from auvdepth.simulation.zoh import GRID_TOLERANCE, BatchDiscretization, discretize_batch
+from auvdepth.simulation.zoh import GRID_TOLERANCE, DelayedZOH, discretize_batch
 
 __all__ = [
     "BACKENDS",
-    "BatchDiscretization",
     "check_backend",
     "default_backend",
     "default_threads",
@@ -90,15 +88,6 @@ def check_backend(backend: str) -> str:
     return backend
 
 
-def _one_blas_thread() -> Any:
-    """A context limiting BLAS to one thread (threadpoolctl, if installed)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - threadpoolctl comes with auvdepth[fast]
-        return contextlib.nullcontext()
-    return threadpool_limits(1, user_api="blas")
-
-
 def default_threads() -> int:
     """The CPUs this process may run on."""
     try:
@@ -117,7 +106,7 @@ def default_threads() -> int:
 
 
 def _numpy_lanes(
-    disc: BatchDiscretization,
+    disc: DelayedZOH,
     output_index: int,
     bound: float,
     c: LoopCoefficients,
@@ -179,7 +168,7 @@ def _numpy_lanes(
 
 
 def _numba_lanes(
-    disc: BatchDiscretization,
+    disc: DelayedZOH,
     output_index: int,
     setup: Any,
     ms: MetricSettings,
@@ -340,8 +329,7 @@ divergence_bound, observer
     keep_slot = np.full(N, -1, dtype=np.int64)
     keep_slot[keep_idx] = np.arange(keep_idx.size)
 
-    with _one_blas_thread():  # BLAS threads would spin beside the kernel's own
-        disc = discretize_batch(batch.A, batch.B, setup.dt, batch.input_delay + setup.extra_delay)
+    disc = discretize_batch(batch.A, batch.B, setup.dt, batch.input_delay + setup.extra_delay)
     time = setup.time
     K = time.size
     t_tol = GRID_TOLERANCE * setup.dt

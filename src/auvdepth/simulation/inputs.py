@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from auvdepth.errors import InputError
 from auvdepth.models.controller import ControllerGains
 from auvdepth.simulation.loop import ANTI_WINDUP_CODES, LoopCoefficients
-from auvdepth.simulation.zoh import GRID_TOLERANCE, split_delay
+from auvdepth.simulation.zoh import GRID_TOLERANCE, expm, split_delay
 from auvdepth.validation import finite, non_negative, positive
 
 __all__ = [
@@ -180,8 +180,6 @@ def reference_samples(
 
 def _ramp_response(A: FloatArray, B: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
     """Forced response over [0, h] from x = 0 to u(s) = m + rho s: x(h) = g_m m + g_rho rho."""
-    from scipy.linalg import expm
-
     nx = A.shape[0]
     m = np.zeros((nx + 2, nx + 2))
     m[:nx, :nx] = A * h

@@ -18,7 +18,10 @@ plant's result is the one expm gives it alone).
 
 from __future__ import annotations
 
+import contextlib
+import functools
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -28,10 +31,10 @@ from auvdepth.validation import non_negative, positive
 
 __all__ = [
     "GRID_TOLERANCE",
-    "BatchDiscretization",
     "DelayedZOH",
     "discretize_batch",
     "discretize_delayed_zoh",
+    "expm",
     "split_delay",
 ]
 
@@ -44,44 +47,18 @@ IntArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True)
-class BatchDiscretization:
-    """Exact ZOH discretisations of N plants (see the module docstring).
-
-    Attributes
-    ----------
-    phi : ndarray, shape (N, n, n)
-        e^{A_i dt} [-].
-    gamma0, gamma1 : ndarray, shape (N, n)
-        Input vectors of u_{k-n_i} and u_{k-n_i-1} [state unit / input unit].
-    delay_steps : ndarray of int, shape (N,)
-        Whole samples n_i of each delay [-].
-    delay_fraction : ndarray, shape (N,)
-        Fractional part f_i of each delay in samples [-].
-    dt : float
-        Sample time [s].
-    """
-
-    phi: FloatArray
-    gamma0: FloatArray
-    gamma1: FloatArray
-    delay_steps: IntArray
-    delay_fraction: FloatArray
-    dt: float
-
-
-@dataclass(frozen=True)
 class DelayedZOH:
-    """Exact ZOH discretisation of one plant x' = A x + B u(t - delay).
+    """Exact ZOH discretisation of x' = A x + B u(t - delay): one plant, or N stacked.
 
     Attributes
     ----------
-    phi : ndarray, shape (nx, nx)
+    phi : ndarray, shape (nx, nx), or (N, nx, nx)
         e^{A dt} [-].
-    gamma0, gamma1 : ndarray, shape (nx,)
-        Input vectors of the two held input values acting inside one step.
-    delay_steps : int
+    gamma0, gamma1 : ndarray, shape (nx,), or (N, nx)
+        Input vectors of u_{k-n} and u_{k-n-1} [state unit / input unit].
+    delay_steps : int, or ndarray of int, shape (N,)
         n, whole samples of delay [-].
-    delay_fraction : float
+    delay_fraction : float, or ndarray, shape (N,)
         f, the fractional part of the delay in samples [-].
     dt : float
         Sample time [s].
@@ -90,12 +67,12 @@ class DelayedZOH:
     phi: FloatArray
     gamma0: FloatArray
     gamma1: FloatArray
-    delay_steps: int
-    delay_fraction: float
+    delay_steps: Any
+    delay_fraction: Any
     dt: float
 
     @property
-    def delay(self) -> float:
+    def delay(self) -> Any:
         """The represented delay (n + f) dt [s]."""
         return (self.delay_steps + self.delay_fraction) * self.dt
 
@@ -109,10 +86,36 @@ def split_delay(delay: ArrayLike, dt: float) -> tuple[IntArray, FloatArray]:
     return steps, np.where(on_grid, 0.0, ratio - np.floor(ratio))
 
 
+def expm(m: FloatArray) -> FloatArray:
+    """``scipy.linalg.expm`` of one matrix or a stack, BLAS on one thread (threadpoolctl,
+    if installed: on small matrices BLAS threads only spin, up to 40 times slower on a
+    loaded machine)."""
+    from scipy.linalg import expm as scipy_expm
+
+    with _blas_limit():
+        return np.asarray(scipy_expm(m))
+
+
+@functools.cache
+def _blas_controller() -> Any:
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - threadpoolctl comes with auvdepth[fast]
+        return None
+    return ThreadpoolController()
+
+
+def _blas_limit() -> Any:
+    controller = _blas_controller()
+    return (
+        contextlib.nullcontext()
+        if controller is None
+        else controller.limit(limits=1, user_api="blas")
+    )
+
+
 def _zoh(A: FloatArray, B: FloatArray, h: FloatArray) -> tuple[FloatArray, FloatArray]:
     """(e^{A_i h_i}, int_0^{h_i} e^{A_i s} ds B_i) from one exponential per plant."""
-    from scipy.linalg import expm
-
     N, n, _ = A.shape
     m = np.zeros((N, n + 1, n + 1))
     m[:, :n, :n] = A * h[:, None, None]
@@ -121,10 +124,8 @@ def _zoh(A: FloatArray, B: FloatArray, h: FloatArray) -> tuple[FloatArray, Float
     return e[:, :n, :n], e[:, :n, n]
 
 
-def discretize_batch(
-    A: ArrayLike, B: ArrayLike, dt: float, delay: ArrayLike = 0.0
-) -> BatchDiscretization:
-    """Exact ZOH discretisation of N delayed linear plants.
+def discretize_batch(A: ArrayLike, B: ArrayLike, dt: float, delay: ArrayLike = 0.0) -> DelayedZOH:
+    """Exact ZOH discretisation of N delayed linear plants (stacked arrays).
 
     Parameters
     ----------
@@ -139,7 +140,7 @@ def discretize_batch(
 
     Returns
     -------
-    BatchDiscretization
+    DelayedZOH
 
     Examples
     --------
@@ -167,7 +168,7 @@ def discretize_batch(
         phi[split] = np.matmul(late, phi_early)
         gamma1[split] = np.matmul(late, g_early[:, :, None])[:, :, 0]
     c = np.ascontiguousarray  # one memory layout for the compiled loop
-    return BatchDiscretization(c(phi), c(gamma0), c(gamma1), steps, frac, dt)
+    return DelayedZOH(c(phi), c(gamma0), c(gamma1), steps, frac, dt)
 
 
 def discretize_delayed_zoh(
