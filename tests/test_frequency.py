@@ -503,9 +503,13 @@ def test_property_pd_judged_stable_decays_in_simulation(K, d, a, b):
     ci=st.floats(0.02, 0.5),
 )
 def test_property_pid_judged_stable_decays_in_simulation(K, d, a, b, ci):
-    """PI/PID (general Nyquist path): a = K Kp d, b = K Kd, ci = K Ki d^2."""
+    """PI/PID (general Nyquist path): a = K Kp d, b = K Kd, ci = K Ki d^2. Away from the
+    stability boundary in both margins (GM outside [0.9, 1.1], |PM| > 5 deg): an unstable
+    loop with PM = -0.9 deg (K = d = 1, a = 0.30, ci = 0.27) grows too slowly to show in
+    the record."""
     c = ControllerGains(kp=a / (K * d), ki=ci / (K * d * d), kd=b / K)
     m = stability_margins(c, IPDTModel(K, d))
+    assume(abs(m.phase_margin) > math.radians(5) and not 0.9 < m.gain_margin < 1.1)
     if m.stable:
         assume(m.gain_margin > 1.1 and m.phase_margin > math.radians(5))
     else:
