@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from auvdepth.errors import InputError, ModelError
 from auvdepth.models.ipdt import IPDTModel
 from auvdepth.models.linear import build_linear_model
-from auvdepth.models.vehicle import CONVENTIONS, Coefficient, Vehicle
+from auvdepth.models.vehicle import CONVENTIONS, REQUIRED_COEFFICIENTS, Coefficient, Vehicle
 
 __all__ = [
     "HYDRODYNAMIC_COEFFICIENTS",
@@ -44,19 +44,10 @@ __all__ = [
     "uniform_draws",
 ]
 
-#: The hydrodynamic derivatives perturbed by default (the rigid-body m, I_y, x_g are not).
-HYDRODYNAMIC_COEFFICIENTS: tuple[str, ...] = (
-    "Z_wdot",
-    "Z_qdot",
-    "Z_w",
-    "Z_q",
-    "Z_delta_s",
-    "M_wdot",
-    "M_qdot",
-    "M_w",
-    "M_q",
-    "M_theta",
-    "M_delta_s",
+#: The hydrodynamic derivatives perturbed by default: the vehicle file's required
+#: coefficients but the rigid-body m and I_y (nor x_g).
+HYDRODYNAMIC_COEFFICIENTS: tuple[str, ...] = tuple(
+    name for name in REQUIRED_COEFFICIENTS if name not in ("m", "I_y")
 )
 
 #: Variants per sampling block (the unit of the seeded random streams) [-].
