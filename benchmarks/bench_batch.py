@@ -25,9 +25,9 @@ from functools import partial
 import control
 import numpy as np
 
-from auvdepth.jit import numba_available
+from auvdepth.jit import default_threads, numba_available
 from auvdepth.models.controller import ControllerGains
-from auvdepth.simulation.batch import default_threads, simulate_batch
+from auvdepth.simulation.batch import simulate_batch
 from auvdepth.simulation.plants import PlantBatch
 from auvdepth.simulation.zoh import discretize_delayed_zoh
 

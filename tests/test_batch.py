@@ -18,11 +18,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from auvdepth.errors import InputError, ModelError
+from auvdepth.jit import check_backend
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.ipdt import PAPER_IPDT, IPDTModel
 from auvdepth.models.linear import LinearModel
 from auvdepth.models.transfer import TransferFunctionModel
-from auvdepth.simulation.batch import default_backend, discretize_batch, simulate_batch
+from auvdepth.simulation.batch import discretize_batch, simulate_batch
 from auvdepth.simulation.linear import simulate
 from auvdepth.simulation.plants import PlantBatch
 from auvdepth.simulation.results import BatchMetrics
@@ -316,7 +317,7 @@ def test_plant_batch_constructors():
         ]
     )
     assert len(m) == 3 and m.iae[0] == m.iae[2]
-    assert default_backend() in ("numba", "numpy")
+    assert check_backend("auto", "numpy") in ("numba", "numpy")
 
 
 @pytest.mark.parametrize(

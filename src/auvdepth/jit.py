@@ -21,7 +21,9 @@ import numpy as np
 
 __all__ = [
     "any_nan",
+    "check_backend",
     "compiled",
+    "default_threads",
     "jitable",
     "numba_available",
     "python_only",
@@ -41,6 +43,33 @@ except ImportError:  # pragma: no cover - exercised in the no-numba test environ
 def numba_available() -> bool:
     """True if numba is installed (and not disabled by ``AUVDEPTH_NUMBA=0``)."""
     return numba is not None and os.environ.get("AUVDEPTH_NUMBA", "1") != "0"
+
+
+def check_backend(backend: str, interpreted: str) -> str:
+    """The backend to run: ``'numba'``, or ``interpreted`` (``'python'`` or ``'numpy'``).
+
+    ``'auto'`` takes numba when it is installed; asking for ``'numba'`` without it is an
+    :class:`~auvdepth.errors.InputError` naming the fix.
+    """
+    from auvdepth.errors import InputError
+
+    if backend not in ("auto", "numba", interpreted):
+        raise InputError(f"backend must be 'auto', 'numba' or {interpreted!r}, got {backend!r}")
+    if backend == "numba" and not numba_available():
+        raise InputError(
+            f"backend 'numba' needs the numba package; install it or use {interpreted!r}"
+        )
+    return (
+        "numba" if backend == "numba" or (backend == "auto" and numba_available()) else interpreted
+    )
+
+
+def default_threads() -> int:
+    """The CPUs this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def jitable(fn: F) -> F:

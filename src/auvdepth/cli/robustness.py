@@ -16,15 +16,15 @@ COMMANDS: dict[str, str] = {
 
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
+    from auvdepth.jit import check_backend
     from auvdepth.report.robustness import format_robustness, run_robustness
-    from auvdepth.simulation.batch import default_backend
     from auvdepth.studies.scaleout import check_dask_address, check_dask_timeout
 
     check_out_folder(args.out, args.force)  # before the work, not after it
     check_dask_timeout(args.dask_timeout)
     if args.dask is not None:
         check_dask_address(args.dask)
-    backend = default_backend() if args.backend == "auto" else args.backend
+    backend = check_backend(args.backend, "numpy")
     if backend == "numpy" and args.samples >= 10_000 and args.backend == "auto":
         sys.stderr.write(
             "note: numba is not installed; the numpy kernel is about 100x slower "

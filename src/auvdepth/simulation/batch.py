@@ -19,7 +19,6 @@ batch, the blocks or the threads.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from typing import Any, Literal
 
@@ -28,7 +27,7 @@ from numpy.typing import NDArray
 
 from auvdepth.design.observer import DisturbanceObserver
 from auvdepth.errors import InputError
-from auvdepth.jit import numba_available
+from auvdepth.jit import check_backend, default_threads
 from auvdepth.models.controller import ControllerGains
 from auvdepth.simulation.inputs import Reference, setup_run
 from auvdepth.simulation.linear import DEFAULT_SATURATION, discretize_observer
@@ -53,53 +52,13 @@ from auvdepth.simulation.plants import Plant, PlantBatch
 from auvdepth.simulation.results import BatchMetrics, BatchResult
 from auvdepth.simulation.zoh import GRID_TOLERANCE, DelayedZOH, discretize_batch
 
-__all__ = [
-    "BACKENDS",
-    "check_backend",
-    "default_backend",
-    "default_threads",
-    "discretize_batch",
-    "simulate_batch",
-]
-
-#: Kernels of :func:`simulate_batch`.
-BACKENDS: tuple[str, ...] = ("numba", "numpy")
+__all__ = ["discretize_batch", "simulate_batch"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 _MAX_KEPT = 10_000
 ALL = slice(None)  # the law over every lane at once
-
-
-def default_backend() -> str:
-    """``'numba'`` if numba is installed, else ``'numpy'``."""
-    return "numba" if numba_available() else "numpy"
-
-
-def check_backend(backend: str) -> str:
-    """The kernel ``backend`` names (``'auto'``: :func:`default_backend`), checked."""
-    if backend == "auto":
-        return default_backend()
-    if backend not in BACKENDS:
-        raise InputError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
-    if backend == "numba" and not numba_available():
-        raise InputError("backend 'numba' needs the numba package; install it or use 'numpy'")
-    return backend
-
-
-def default_threads() -> int:
-    """The CPUs this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return max(1, os.cpu_count() or 1)
-
-
-# --------------------------------------------------------------------------- plants
-
-
-# --------------------------------------------------------------------------- results
 
 
 # --------------------------------------------------------------------------- kernels
@@ -314,7 +273,7 @@ divergence_bound, observer
         limit_on=limit_on,
         observer=None if observer is None else discretize_observer(observer, dt),
     )
-    chosen = check_backend(backend)
+    chosen = check_backend(backend, "numpy")
     if threads is None:
         threads = default_threads() if chosen == "numba" else 1
     elif isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:

@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 
 from auvdepth.design.observer import DisturbanceObserver
 from auvdepth.errors import InputError
-from auvdepth.jit import numba_available
+from auvdepth.jit import check_backend
 from auvdepth.models.controller import ControllerGains
 from auvdepth.simulation.inputs import LoadDisturbance, Reference, load_increments, setup_run
 from auvdepth.simulation.loop import (
@@ -100,13 +100,9 @@ _MAX_STABILITY_STATES = 300
 def loop_function(backend: str, hook: Any = None) -> Any:
     """:func:`~auvdepth.simulation.loop.run_loop`, compiled or interpreted per ``backend``
     (``'auto'``, ``'numba'`` or ``'python'``); a Python ``hook`` needs the interpreted one."""
-    if backend not in ("auto", *BACKENDS):
-        raise InputError(f"backend must be 'auto', 'numba' or 'python', got {backend!r}")
-    if backend == "numba" and not numba_available():
-        raise InputError("backend 'numba' needs the numba package; install it or use 'python'")
     if backend == "numba" and hook is not None:
         raise InputError("backend 'numba' runs the built-in plants only; use backend='python'")
-    if backend == "python" or hook is not None or not numba_available():
+    if check_backend(backend, "python") == "python" or hook is not None:
         return run_loop
     return run_loop_compiled
 

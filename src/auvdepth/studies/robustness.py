@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from auvdepth.errors import AuvdepthError, InputError
+from auvdepth.jit import check_backend, default_threads
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.ipdt import IPDTModel, identify
 from auvdepth.models.linear import LinearModel, build_linear_model
@@ -46,7 +47,7 @@ from auvdepth.models.uncertainty import (
     perturbation_factors,
 )
 from auvdepth.models.vehicle import Vehicle, load_vehicle
-from auvdepth.simulation.batch import check_backend, simulate_batch
+from auvdepth.simulation.batch import simulate_batch
 from auvdepth.simulation.linear import simulate
 from auvdepth.simulation.plants import PlantBatch
 from auvdepth.simulation.results import BatchMetrics, SimulationResult
@@ -567,7 +568,7 @@ def robustness_study(
     design, nominal_ipdt, notes = _design(veh, conv, rule, gain_margin, fit_method, gains)
     sat = veh.stern_plane_limit if saturation == "vehicle" else saturation
     tau = veh.actuator_time_constant if actuator_time_constant is None else actuator_time_constant
-    chosen = check_backend(backend)
+    chosen = check_backend(backend, "numpy")
     settings = RobustnessSettings(
         vehicle=veh,
         convention=conv,
@@ -660,8 +661,6 @@ def robustness_study(
 
 
 def _resolve_threads(threads: int | None, backend: str) -> int:
-    from auvdepth.simulation.batch import default_threads
-
     if threads is None:
         return default_threads() if backend == "numba" else 1
     if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
