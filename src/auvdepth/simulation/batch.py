@@ -222,9 +222,9 @@ divergence_bound, observer
     keep : sequence of int
         Variants whose depth and stern-plane series are kept (at most 10 000).
     backend : {'auto', 'numba', 'numpy'}
-        ``'numba'``: :func:`~auvdepth.simulation.loop.run_loop` compiled, one call per
-        variant, threads over blocks of variants; ``'numpy'``: the same law over arrays of
-        variants, the time loop in Python. ``'auto'`` takes numba when installed.
+        ``'numba'``: :func:`~auvdepth.simulation.loop.run_loop` compiled, run on blocks of
+        variants, the blocks on threads; ``'numpy'``: the same law over arrays of variants,
+        the time loop in Python. ``'auto'`` takes numba when installed.
     threads : int, optional
         Threads of the numba kernel (default: the CPUs available); the numpy kernel is
         single-threaded. The result does not depend on it.

@@ -8,7 +8,7 @@ output is held over [t_k, t_{k+1})):
    disturbance observer's estimate, the command u_k = kp e_k + I_k + D_k - d_hat_k, the
    stern-plane actuator (travel limit, rate limit, first-order lag) giving the applied angle
    a_k, and the integral update with anti-windup;
-3. :func:`metrics_update`: the step metrics, streamed;
+3. :func:`~auvdepth.simulation.metrics.metrics_update`: the step metrics, streamed;
 4. :func:`advance`: the plant from t_k to t_{k+1} driven by the delayed, held angle
    a_{k-n} (and a_{k-n-1} for a delay of n + f samples, 0 < f < 1): the exact ZOH step of
    a linear plant, or classical fourth-order Runge-Kutta of the nonlinear depth-plane
