@@ -55,7 +55,6 @@ warm on two cores shared with other jobs (compiling the loop first takes another
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import functools
 import itertools
@@ -78,26 +77,6 @@ from auvdepth.simulation.nonlinear import simulate_nonlinear
 from auvdepth.simulation.observer import simulate_with_observer
 
 pytest.importorskip("numba", reason="the compiled loop needs numba (optional extra)")
-
-try:
-    from threadpoolctl import threadpool_limits
-except ImportError:  # pragma: no cover - threadpoolctl comes with auvdepth[fast]
-    threadpool_limits = None
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_blas_thread():
-    """BLAS on one thread for this module. Every run discretises its plant (scipy's expm of
-    a matrix of at most 6 x 6); on two cores shared with other work OpenBLAS's threads made
-    that call 40 times slower (2 ms instead of 0.05 ms) and this module take 130 s instead
-    of 35 s. The numbers do not depend on it. (The simulators import scipy.linalg on first
-    use; it is imported here first, as threadpoolctl limits the libraries already loaded.)"""
-    import scipy.linalg  # noqa: F401
-
-    limit = contextlib.nullcontext() if threadpool_limits is None else threadpool_limits(1, "blas")
-    with limit:
-        yield
-
 
 RTOL = 1e-12
 DT = 0.05  # [s]
