@@ -47,6 +47,7 @@ from auvdepth.models.interop import PlantLike, as_plant, is_control_system, rati
 from auvdepth.models.ipdt import IPDTModel
 from auvdepth.models.linear import LinearModel
 from auvdepth.models.transfer import TransferFunctionModel, depth_transfer_function
+from auvdepth.validation import CONTROLLER_GAIN
 
 if TYPE_CHECKING:
     import control
@@ -418,7 +419,7 @@ def _ipdt_pd(K: float, d: float, kp: float, kd: float) -> Margins | None:
     if b >= 1.0:
         return None
     # same band as _band(): features 1/d, K Kp (integrator asymptote) and Kp/Kd (zero)
-    w_hi = 100.0 * min(max(1.0 / d, a, kp / kd if kd > 0.0 else 0.0), 1e100)
+    w_hi = 100.0 * min(max(1.0 / d, a, kp / kd if kd > 0.0 else 0.0), FEATURE_LIMIT)
     crossings: list[float] = []
     k = 0
     while k < _MAX_PHASE_CROSSOVERS and (math.pi / 2.0 + math.tau * k) / d <= w_hi:
@@ -433,6 +434,8 @@ def _ipdt_pd(K: float, d: float, kp: float, kd: float) -> Margins | None:
             break
         crossings.append(x)
         k += 1
+    if not crossings:  # d so short that the first crossover lies beyond the band
+        return None
     w0 = crossings[0]
     gm = w0 / math.hypot(a, b * w0)
     if gm <= 1.0 + MARGINAL_TOLERANCE:
@@ -495,6 +498,12 @@ def _roots(p: ArrayLike) -> NDArray[np.complex128]:
     return np.roots(q).astype(complex) if q.size > 1 else np.array([], dtype=complex)
 
 
+#: Characteristic frequencies of a loop are taken within [1/FEATURE_LIMIT, FEATURE_LIMIT]
+#: rad/s: beyond, a polynomial of degree 7 would overflow (1e42^7 = 1e294). A delay below
+#: 1e-40 s then acts as none (its phase crossovers lie beyond 1e42 rad/s).
+FEATURE_LIMIT = 1e40
+
+
 def _band(loop: RationalLoop) -> tuple[float, float]:
     """Analysed frequency band [rad/s] from the loop's characteristic frequencies."""
     feats: list[float] = []
@@ -507,7 +516,11 @@ def _band(loop: RationalLoop) -> tuple[float, float]:
         feats.append(abs(loop.low_frequency_coefficient()) ** (1.0 / loop.n0))
     if loop.rel_degree >= 1:
         feats.append(abs(loop.num[0] / loop.den[0]) ** (1.0 / loop.rel_degree))
-    feats = [min(max(f, 1e-100), 1e100) for f in feats if math.isfinite(f) and f > 0.0]
+    feats = [
+        min(max(f, 1.0 / FEATURE_LIMIT), FEATURE_LIMIT)
+        for f in feats
+        if math.isfinite(f) and f > 0.0
+    ]
     feats = feats or [1.0]
     return min(feats) * 1e-3, max(feats) * 1e2
 
@@ -530,8 +543,8 @@ def _grid(loop: RationalLoop, w_lo: float, w_hi: float) -> NDArray[np.float64]:
                     zeta = abs(r.real) / wn
                     if zeta < 0.5:
                         parts.append(wn * (1.0 + max(zeta, 1e-6) * np.linspace(-8.0, 8.0, 65)))
-    if loop.delay > 0.0:
-        step = math.pi / (8.0 * loop.delay)
+    step = math.pi / (8.0 * loop.delay) if loop.delay > 0.0 else math.inf
+    if step < w_hi:  # (a delay so short that 1/d is beyond the band adds no points)
         parts.append(np.arange(step, _resolved_end(loop, w_hi), step))
     w = np.unique(np.concatenate(parts))
     return w[(w >= w_lo) & (w <= w_hi)]
@@ -591,6 +604,8 @@ def _phase_crossovers(
         s0, s1 = int(sheet[i]), int(sheet[i + 1])
         direction = 1 if s1 > s0 else -1
         ref, wa, wb = lr[i], float(w[i]), float(w[i + 1])
+        if ref == 0.0:  # L = 0 at a zero on the imaginary axis: its phase jump is no crossing
+            continue
         base = float(phr[i])
 
         for s in range(min(s0, s1) + 1, max(s0, s1) + 1):
@@ -778,7 +793,8 @@ def _general(loop: RationalLoop) -> Margins:
         msgs.append("delay margin infinite: no gain crossover")
 
     # ---- maximum sensitivity
-    g = np.abs(1.0 + lr * np.exp(-1j * w * loop.delay)) ** 2
+    with np.errstate(over="ignore"):  # |1 + L|^2 = inf far from crossover: |S| = 0 there
+        g = np.abs(1.0 + lr * np.exp(-1j * w * loop.delay)) ** 2
     ms, wms = _max_sensitivity_grid(loop, w, g)
     # supremum of 1/|1 + L| as w -> inf: L(j inf) rotates on the circle |L| = h with a delay
     l_inf = float(loop.num[0] / loop.den[0]) if loop.rel_degree == 0 else 0.0
@@ -892,6 +908,12 @@ def stability_margins(
     Margins
         Margins [-], [rad], [s], crossover frequencies [rad/s], verdict and explanations.
 
+    Raises
+    ------
+    InputError
+        A ControllerGains gain of magnitude above 1e12
+        (:data:`~auvdepth.validation.CONTROLLER_GAIN`), an unknown ``method``.
+
     Notes
     -----
     For PD on Kadam & Tiwari's IPDT model (eqs. (18)-(19)), |L(jw)| -> K*Kd as w -> inf, so
@@ -918,6 +940,9 @@ def stability_margins(
     (0.5, 0.0, 60.0, True)
     """
     gains = _controller_polynomials(controller)
+    if isinstance(controller, ControllerGains):
+        for name in ("kp", "ki", "kd"):
+            CONTROLLER_GAIN.check(name, getattr(controller, name))
     process = _analysed_plant(plant)
     if method not in ("auto", "grid"):
         raise InputError(f"method must be 'auto' or 'grid', got {method!r}")

@@ -16,7 +16,7 @@ import math
 from auvdepth.errors import InfeasibleSpecificationError, InputError
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.ipdt import IPDTModel
-from auvdepth.validation import finite
+from auvdepth.validation import EXACT_GAIN_MARGIN, finite, shorten
 
 __all__ = [
     "check_gain_margin",
@@ -47,7 +47,8 @@ def check_gain_margin(gain_margin: float) -> float:
     Raises
     ------
     InputError
-        If Am is not finite or Am <= 1 (Am = 1 is marginal stability).
+        If Am is not finite, Am <= 1 (Am = 1 is marginal stability) or Am > 1e3
+        (:data:`~auvdepth.validation.EXACT_GAIN_MARGIN`).
 
     Examples
     --------
@@ -57,9 +58,10 @@ def check_gain_margin(gain_margin: float) -> float:
     am = finite("gain_margin", gain_margin)
     if am <= 1.0:
         raise InputError(
-            f"gain margin Am must be > 1 for a stable design (Am = 1 is marginal), got {am:g}"
+            f"gain margin Am must be > 1 for a stable design (Am = 1 is marginal), got "
+            f"{shorten(am)}"
         )
-    return am
+    return EXACT_GAIN_MARGIN.check("gain margin Am", am)
 
 
 def gain_margin_family(plant: IPDTModel, gain_margin: float, theta: float) -> ControllerGains:

@@ -88,7 +88,7 @@ from auvdepth.models.ipdt import IPDTModel
 from auvdepth.models.linear import LinearModel
 from auvdepth.models.transfer import TransferFunctionModel, depth_transfer_function
 from auvdepth.textformat import json_number
-from auvdepth.validation import non_negative, positive
+from auvdepth.validation import DELAY, INTEGRATING_GAIN, TIME_CONSTANT, positive
 
 __all__ = [
     "AnalysisPlant",
@@ -119,7 +119,7 @@ class DisturbanceObserver:
     Parameters
     ----------
     time_constant : float
-        Filter time constant lambda [s], > 0: the estimate follows a load step with
+        Filter time constant lambda [s], in [1e-6, 1e4] s: the estimate follows a load step with
         Q e^{-ds}, i.e. after the delay d with time constant lambda.
     gain : float
         Nominal integrating gain K [m/(s rad)] of the IPDT model the observer inverts, > 0.
@@ -145,25 +145,18 @@ class DisturbanceObserver:
         object.__setattr__(
             self,
             "time_constant",
-            positive(
+            TIME_CONSTANT.check(
                 "observer time constant lambda",
-                self.time_constant,
-                "lambda = 0 would make (s/K) Q(s) a pure differentiator of the depth; "
-                "choose lambda of the order of the dead time or longer, e.g. 1 s",
+                positive(
+                    "observer time constant lambda",
+                    self.time_constant,
+                    "lambda = 0 would make (s/K) Q(s) a pure differentiator of the depth; "
+                    "choose lambda of the order of the dead time or longer, e.g. 1 s",
+                ),
             ),
         )
-        object.__setattr__(
-            self,
-            "gain",
-            positive("observer gain K", self.gain, "the nominal IPDT model needs K > 0"),
-        )
-        object.__setattr__(
-            self,
-            "dead_time",
-            non_negative(
-                "observer dead time d", self.dead_time, "a negative dead time is non-causal"
-            ),
-        )
+        object.__setattr__(self, "gain", INTEGRATING_GAIN.check("observer gain K", self.gain))
+        object.__setattr__(self, "dead_time", DELAY.check("observer dead time d", self.dead_time))
 
     @classmethod
     def from_ipdt(cls, model: IPDTModel, time_constant: float) -> DisturbanceObserver:

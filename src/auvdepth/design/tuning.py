@@ -32,7 +32,14 @@ from auvdepth.errors import InputError, ModelError
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.ipdt import IPDTModel
 from auvdepth.models.transfer import TransferFunctionModel
-from auvdepth.validation import finite, non_negative
+from auvdepth.validation import (
+    CONTROLLER_GAIN,
+    GAIN_MARGIN,
+    PHASE_MARGIN,
+    TIME_CONSTANT,
+    finite,
+    shorten,
+)
 
 __all__ = [
     "ComparisonRow",
@@ -126,11 +133,12 @@ def tune(
     plant : IPDTModel
         The IPDT process K e^{-ds}/s (K [m/(s rad)], d [s]).
     gain_margin : float, optional
-        Am [-] for ``'paper'`` (> 0) and ``'gain-margin'`` (> 1).
+        Am [-] for ``'paper'`` (in [1e-3, 1e3]) and ``'gain-margin'`` (in (1, 1e3]); see
+        :data:`~auvdepth.validation.GAIN_MARGIN`.
     phase_margin : float, optional
-        Phase margin [rad] for ``'gain-margin'``.
+        Phase margin [rad] for ``'gain-margin'``, in (0, pi).
     closed_loop_time_constant : float, optional
-        SIMC tau_c [s] (default d).
+        SIMC tau_c [s] (default d), 0 or in [1e-6, 1e4] s.
 
     Returns
     -------
@@ -181,20 +189,30 @@ def tune(
         gain_margin = finite("gain_margin", gain_margin)
         if rule == "gain-margin":
             check_gain_margin(gain_margin)
-        elif gain_margin <= 0.0:
-            raise InputError(f"gain margin Am must be > 0, got {gain_margin:g}")
+        else:
+            GAIN_MARGIN.check("gain margin Am", gain_margin)
     if phase_margin is not None:
         phase_margin = finite("phase_margin", phase_margin)
-        if not 0.0 < phase_margin < math.pi:
+        if not PHASE_MARGIN.contains(phase_margin):
             raise InputError(
-                f"phase margin must be in (0, 180) deg, got {math.degrees(phase_margin):g} deg"
+                f"phase margin must be in (0, 180) deg, got "
+                f"{shorten(math.degrees(phase_margin))} deg; {PHASE_MARGIN.fix}"
             )
     if closed_loop_time_constant is not None:
-        closed_loop_time_constant = non_negative(
+        closed_loop_time_constant = TIME_CONSTANT.allowing_zero().check(
             "closed_loop_time_constant", closed_loop_time_constant
         )
     spec = TuningSpecification(gain_margin, phase_margin, closed_loop_time_constant)
     gains, notes = r.function(plant, spec)
+    for name in ("kp", "ki", "kd"):
+        value = getattr(gains, name)
+        if not CONTROLLER_GAIN.contains(value):
+            raise InputError(
+                f"rule {rule!r} on K = {shorten(plant.gain)} m/(s rad), d = "
+                f"{shorten(plant.dead_time)} s gives {name} = {shorten(value)}, beyond the "
+                f"bounds of a design ({CONTROLLER_GAIN.describe()}); this plant is outside "
+                "what the rule can tune (a larger K d, or another rule)"
+            )
     achieved = stability_margins(gains, plant)
     return TuningResult(
         rule=rule,

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from auvdepth.validation import finite, non_negative
+from auvdepth.validation import TIME_CONSTANT, finite
 
 if TYPE_CHECKING:
     import control
@@ -40,6 +40,14 @@ class ControllerGains:
     derivative_filter_time : float
         Time constant Tf of the first-order derivative filter [s]; 0 for an ideal derivative.
 
+    Raises
+    ------
+    InputError
+        A gain that is not finite, a filter time outside 0 or [1e-6, 1e4] s
+        (:data:`~auvdepth.validation.TIME_CONSTANT`). (Any finite gain can be simulated,
+        where a loop that diverges is stopped and flagged; the frequency analysis takes
+        gains of magnitude up to 1e12, :data:`~auvdepth.validation.CONTROLLER_GAIN`.)
+
     Examples
     --------
     >>> ControllerGains(kp=0.2236, kd=0.3401).form
@@ -58,7 +66,9 @@ class ControllerGains:
         object.__setattr__(
             self,
             "derivative_filter_time",
-            non_negative("derivative_filter_time", self.derivative_filter_time),
+            TIME_CONSTANT.allowing_zero().check(
+                "derivative_filter_time", self.derivative_filter_time
+            ),
         )
 
     @property

@@ -30,7 +30,7 @@ from auvdepth.errors import InputError, ModelError
 from auvdepth.models.ipdt import IPDTModel
 from auvdepth.models.linear import LinearModel
 from auvdepth.models.transfer import TransferFunctionModel, state_space_coefficients
-from auvdepth.validation import non_negative
+from auvdepth.validation import DELAY
 
 if TYPE_CHECKING:
     import control
@@ -173,7 +173,7 @@ def from_control(
     >>> g.num.tolist(), g.den.tolist(), g.input_delay
     ([1.47], [1.0, 0.0], 0.5)
     """
-    delay = non_negative("dead_time", dead_time, "a negative dead time is non-causal")
+    delay = DELAY.check("dead_time", dead_time)
     num, den = rational_coefficients(sys)
     if num.size > den.size:
         raise ModelError(

@@ -20,7 +20,7 @@ from auvdepth.models.transfer import (
     split_integrator,
     step_response,
 )
-from auvdepth.validation import non_negative, positive
+from auvdepth.validation import DELAY, INTEGRATING_GAIN, TIME_SPAN
 
 if TYPE_CHECKING:
     import control
@@ -48,6 +48,12 @@ class IPDTModel:
     label : str
         Where the model comes from (e.g. ``'paper eq. (18)'`` or an identification method).
 
+    Raises
+    ------
+    InputError
+        K outside [1e-6, 1e6] m/(s rad) (:data:`~auvdepth.validation.INTEGRATING_GAIN`),
+        d outside [0, 1e4] s (:data:`~auvdepth.validation.DELAY`).
+
     Examples
     --------
     >>> p = IPDTModel(gain=1.47, dead_time=0.5)
@@ -60,14 +66,8 @@ class IPDTModel:
     label: str = ""
 
     def __post_init__(self) -> None:
-        object.__setattr__(
-            self, "gain", positive("gain K", self.gain, "an IPDT model needs K > 0")
-        )
-        object.__setattr__(
-            self,
-            "dead_time",
-            non_negative("dead time d", self.dead_time, "a negative dead time is non-causal"),
-        )
+        object.__setattr__(self, "gain", INTEGRATING_GAIN.check("gain K", self.gain))
+        object.__setattr__(self, "dead_time", DELAY.check("dead time d", self.dead_time))
 
     def frequency_response(self, omega: ArrayLike) -> NDArray[np.complex128] | complex:
         """P(j omega) including the exact delay, for ``omega`` [rad/s] > 0."""
@@ -279,8 +279,10 @@ def identify(
     method : str
         One of :data:`IDENTIFICATION_METHODS`.
     window : float, optional
-        Time window [s] for the fit error (and the least-squares fit). Default: ten
-        times the ramp-asymptote lag plus the slowest time constant of G(s), at least 5 s.
+        Time window [s] for the fit error (and the least-squares fit), in (0, 1e6] s
+        (:data:`~auvdepth.validation.TIME_SPAN`) and longer than the apparent dead time.
+        Default: ten times the ramp-asymptote lag plus the slowest time constant of G(s),
+        at least 5 s.
     samples : int
         Samples in the window (at least 20).
 
@@ -336,7 +338,7 @@ def identify(
     slowest = float(np.max(-1.0 / rest_poles.real)) if rest_poles.size else 0.0
     if window is None:
         window = float(math.ceil(max(5.0, 10.0 * (lag + slowest))))
-    window = positive("window", window)
+    window = TIME_SPAN.check("window", window)
     if window <= lag:
         raise InputError(
             f"window {window:g} s is not longer than the apparent dead time {lag:.4g} s; "

@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 
 from auvdepth.errors import InputError, ModelError
 from auvdepth.models.vehicle import CONVENTIONS, Vehicle
+from auvdepth.validation import SPEED
 
 if TYPE_CHECKING:
     import control
@@ -183,7 +184,8 @@ def build_linear_model(
     convention : str, optional
         One of :data:`CONVENTIONS` (default: the vehicle's ``default_convention``).
     speed : float, optional
-        Forward speed u0 [m/s] (default: the vehicle's nominal speed).
+        Forward speed u0 [m/s] (default: the vehicle's nominal speed), in [1e-3, 1e3] m/s
+        (:data:`~auvdepth.validation.SPEED`).
 
     Returns
     -------
@@ -193,7 +195,7 @@ def build_linear_model(
     Raises
     ------
     InputError
-        Unknown convention (the message lists them), or speed <= 0.
+        Unknown convention (the message lists them), or a speed outside its bounds.
     ModelError
         Convention not applicable to the vehicle's normalisation.
 
@@ -207,9 +209,7 @@ def build_linear_model(
     conv = vehicle.default_convention if convention is None else convention
     if conv not in CONVENTIONS:
         raise InputError(f"unknown convention {conv!r}; choose one of: {', '.join(CONVENTIONS)}")
-    u0 = vehicle.speed if speed is None else float(speed)
-    if not np.isfinite(u0) or u0 <= 0:
-        raise InputError(f"speed must be a finite number > 0 m/s, got {speed!r}")
+    u0 = vehicle.speed if speed is None else SPEED.check("speed", speed)
     if vehicle.normalisation == "prime" and conv not in _PRIME_ONLY:
         raise ModelError(
             f"convention {conv!r} needs SI coefficients but vehicle {vehicle.name!r} has "

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from auvdepth.errors import InputError, ModelError
-from auvdepth.validation import non_negative
+from auvdepth.validation import DELAY, non_negative
 
 if TYPE_CHECKING:
     import control
@@ -66,7 +66,7 @@ class TransferFunctionModel:
             raise ModelError("transfer function is improper (numerator degree > denominator)")
         object.__setattr__(self, "num", num)
         object.__setattr__(self, "den", den)
-        object.__setattr__(self, "input_delay", non_negative("input_delay", self.input_delay))
+        object.__setattr__(self, "input_delay", DELAY.check("input_delay", self.input_delay))
 
     @property
     def poles(self) -> NDArray[np.complex128]:

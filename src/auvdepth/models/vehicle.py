@@ -88,7 +88,7 @@ from typing import Any
 
 from auvdepth.errors import VehicleFileError
 from auvdepth.models.actuator import LIMIT_ON, LimitOn, SternPlaneServo
-from auvdepth.validation import file_kind, kind_of, shorten
+from auvdepth.validation import SPEED, file_kind, kind_of, shorten
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -146,8 +146,9 @@ _SI_ONLY_TERMS = ("Z_ww", "Z_qq", "M_ww", "M_qq")
 
 #: Largest vehicle file that is read [bytes] (1 MiB; the presets are under 10 kB).
 MAX_FILE_BYTES = 1 << 20
-#: Allowed nominal forward speed u0 [m/s].
-SPEED_RANGE: tuple[float, float] = (1e-3, 1e3)
+#: Allowed nominal forward speed u0 [m/s] (:data:`auvdepth.validation.SPEED`, which also
+#: bounds a speed given to the models).
+SPEED_RANGE: tuple[float, float] = (SPEED.low, SPEED.high)
 #: Allowed reference length L [m].
 LENGTH_RANGE: tuple[float, float] = (1e-2, 1e4)
 #: Largest magnitude of any coefficient, nonlinear term or printed number [file units].

@@ -24,7 +24,21 @@ from auvdepth.errors import InputError
 from auvdepth.models.controller import ControllerGains
 from auvdepth.simulation.loop import ANTI_WINDUP_CODES, LoopCoefficients
 from auvdepth.simulation.zoh import GRID_TOLERANCE, expm, split_delay
-from auvdepth.validation import finite, non_negative, positive
+from auvdepth.validation import (
+    DELAY,
+    DEPTH,
+    LOAD,
+    LOAD_RATE,
+    MAX_SAMPLES,
+    RATE_LIMIT,
+    SAMPLE_TIME,
+    STERN_PLANE_LIMIT,
+    TIME_CONSTANT,
+    TIME_SPAN,
+    check_samples,
+    positive,
+    shorten,
+)
 
 __all__ = [
     "LoadDisturbance",
@@ -35,8 +49,6 @@ __all__ = [
     "loop_coefficients",
     "setup_run",
 ]
-
-_MAX_STEPS = 10_000_000
 
 Reference = float | Sequence[tuple[float, float]]
 FloatArray = NDArray[np.float64]
@@ -62,11 +74,13 @@ class LoadDisturbance:
         ``start_time``. ``'ramp'``: ``magnitude + ramp_rate (t - start_time)`` from
         ``start_time`` (a slowly varying load). Zero before the start.
     magnitude : float
-        Load, or the ramp's initial value [rad].
+        Load, or the ramp's initial value [rad], at most 90 deg in magnitude
+        (:data:`~auvdepth.validation.LOAD`).
     start_time : float
-        Onset time [s], >= 0 (must be 0 for ``'constant'``).
+        Onset time [s], in [0, 1e6] s (must be 0 for ``'constant'``).
     ramp_rate : float
-        Slope of a ramp [rad/s] (must be 0 for the other kinds).
+        Slope of a ramp [rad/s], at most 90 deg/s in magnitude (must be 0 for the other
+        kinds).
 
     Examples
     --------
@@ -84,11 +98,15 @@ class LoadDisturbance:
             raise InputError(
                 f"disturbance kind must be 'constant', 'step' or 'ramp', got {self.kind!r}"
             )
-        object.__setattr__(self, "magnitude", finite("disturbance magnitude", self.magnitude))
+        object.__setattr__(self, "magnitude", LOAD.check("disturbance magnitude", self.magnitude))
         object.__setattr__(
-            self, "start_time", non_negative("disturbance start_time", self.start_time)
+            self,
+            "start_time",
+            TIME_SPAN.allowing_zero().check("disturbance start_time", self.start_time),
         )
-        object.__setattr__(self, "ramp_rate", finite("disturbance ramp_rate", self.ramp_rate))
+        object.__setattr__(
+            self, "ramp_rate", LOAD_RATE.check("disturbance ramp_rate", self.ramp_rate)
+        )
         if self.kind == "constant" and self.start_time != 0.0:
             raise InputError(
                 "a 'constant' load acts from t = 0; use kind='step' for a later onset"
@@ -131,9 +149,13 @@ class LoadDisturbance:
 
 
 def command_sequence(reference: Reference) -> list[tuple[float, float]]:
-    """The (time [s], depth [m]) commands of a step size or a command sequence, checked."""
+    """The (time [s], depth [m]) commands of a step size or a command sequence, checked.
+
+    Times in [0, 1e6] s, strictly increasing; depths at most 1e4 m in magnitude
+    (:data:`~auvdepth.validation.DEPTH`).
+    """
     if isinstance(reference, (int, float, np.floating, np.integer)):
-        return [(0.0, finite("reference", float(reference)))]
+        return [(0.0, DEPTH.check("reference", reference))]
     try:
         items = [(float(t), float(z)) for t, z in reference]
     except (TypeError, ValueError):
@@ -143,11 +165,15 @@ def command_sequence(reference: Reference) -> list[tuple[float, float]]:
     if not items:
         raise InputError("reference sequence is empty; give at least one (time, depth) pair")
     for t, z in items:
-        non_negative("reference command time", t)
-        finite("reference command depth", z)
+        TIME_SPAN.allowing_zero().check("reference command time", t)
+        DEPTH.check("reference command depth", z)
     times = [t for t, _ in items]
     if any(b <= a for a, b in itertools.pairwise(times)):
-        raise InputError(f"reference command times must be strictly increasing, got {times}")
+        first = next(b for a, b in itertools.pairwise(times) if b <= a)
+        raise InputError(
+            f"reference command times must be strictly increasing, got {shorten(first)} s "
+            f"after a later or equal time ({len(times)} commands)"
+        )
     return items
 
 
@@ -259,7 +285,7 @@ def loop_coefficients(
                 )
             ti = abs(gains.kp / gains.ki)
             tracking_time = math.sqrt(ti * gains.kd / gains.kp) if gains.kd > 0.0 else ti
-        tracking_gain = min(dt / tracking_time, 1.0)
+        tracking_gain = min(dt / tracking_time, 1.0) if tracking_time > 0.0 else 1.0
     on_state = limit_on == "state"
     band = math.inf if rate_limit is None else rate_limit * dt / (1.0 if on_state else beta)
     ob = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) if observer is None else observer.coefficients
@@ -323,24 +349,37 @@ def setup_run(
     limit_on: str = "command",
     observer: Any = None,
 ) -> RunSetup:
-    """Check the settings of a run (see :func:`simulate`) and sample the reference."""
-    t_end = positive("t_end", t_end, "the simulation end time must be positive [s]")
+    """Check the settings of a run (see :func:`simulate`) and sample the reference.
+
+    Every number is checked against its bounds in :mod:`auvdepth.validation`: ``t_end`` in
+    (0, 1e6] s, ``dt`` in [1e-6, 60] s and t_end / dt at most
+    :data:`~auvdepth.validation.MAX_SAMPLES` = 10^7 samples (about 1.6 GB), the travel
+    limit in (0, 90] deg (or None / inf for none), the rate limit in (0, 1e5] deg/s, the
+    time constants in [1e-6, 1e4] s (the actuator lag 0 for none), ``extra_delay`` in
+    [0, 1e4] s and at most 10^7 samples, depths at most 1e4 m; each refusal is an
+    :class:`~auvdepth.errors.InputError` naming the value, the range and the fix.
+    """
+    t_end = TIME_SPAN.check("t_end", t_end)
     dt = positive("dt", dt, "the sample time must be positive [s]")
     if dt > t_end * (1.0 + GRID_TOLERANCE):
-        raise InputError(f"dt = {dt} s is longer than t_end = {t_end} s; nothing to simulate")
+        raise InputError(
+            f"dt = {shorten(dt)} s is longer than t_end = {shorten(t_end)} s; nothing to "
+            "simulate (give dt <= t_end)"
+        )
+    check_samples("t_end / dt", t_end, dt)
+    dt = SAMPLE_TIME.check("dt", dt)
     if saturation is not None:
         if isinstance(saturation, (int, float)) and saturation == math.inf:
             saturation = None  # +inf means no travel limit
         else:
-            saturation = positive(
-                "saturation",
-                saturation,
-                "give the stern-plane travel limit in rad, or None for none",
-            )
+            saturation = STERN_PLANE_LIMIT.check("saturation", saturation)
     if rate_limit is not None:
-        rate_limit = positive("rate_limit", rate_limit, "give it in rad/s, or None for none")
-    actuator_time_constant = non_negative("actuator_time_constant", actuator_time_constant)
-    extra_delay = non_negative("extra_delay", extra_delay, "a negative delay is non-causal")
+        rate_limit = RATE_LIMIT.check("rate_limit", rate_limit)
+    actuator_time_constant = TIME_CONSTANT.allowing_zero().check(
+        "actuator_time_constant", actuator_time_constant
+    )
+    extra_delay = DELAY.check("extra_delay", extra_delay)
+    check_samples("extra_delay / dt (the delay buffer)", extra_delay, dt)
     if derivative_on not in ("measurement", "error"):
         raise InputError(f"derivative_on must be 'measurement' or 'error', got {derivative_on!r}")
     if anti_windup not in ("back_calculation", "conditional", "none"):
@@ -348,11 +387,11 @@ def setup_run(
             f"anti_windup must be 'back_calculation', 'conditional' or 'none', got {anti_windup!r}"
         )
     if prefilter_time is not None:
-        prefilter_time = positive("prefilter_time", prefilter_time, "or None for no pre-filter")
+        prefilter_time = TIME_CONSTANT.check("prefilter_time", prefilter_time)
     if prefilter_order not in (1, 2):
         raise InputError(f"prefilter_order must be 1 or 2, got {prefilter_order!r}")
     if tracking_time is not None:
-        tracking_time = positive("tracking_time", tracking_time)
+        tracking_time = TIME_CONSTANT.check("tracking_time", tracking_time)
     if not isinstance(gains, ControllerGains):
         raise InputError(f"gains must be a ControllerGains, got {type(gains).__name__}")
 
@@ -365,10 +404,8 @@ def setup_run(
             f"t_end = {t_end:g} s is not a multiple of dt = {dt:g} s; "
             f"the grid ends at {n_steps * dt:g} s"
         )
-    if n_steps > _MAX_STEPS:
-        raise InputError(
-            f"t_end / dt = {n_steps} samples exceeds {_MAX_STEPS}; increase dt or shorten t_end"
-        )
+    if n_steps > MAX_SAMPLES:  # pragma: no cover - check_samples refused it above
+        raise InputError(f"t_end / dt = {n_steps} samples is more than {MAX_SAMPLES}")
     time: FloatArray = np.arange(n_steps + 1, dtype=np.float64) * dt
 
     commands = command_sequence(reference)

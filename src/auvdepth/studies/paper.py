@@ -22,6 +22,7 @@ import numpy as np
 
 from auvdepth.analysis.frequency import Margins, stability_margins
 from auvdepth.analysis.model import ModelAnalysis, analyse_model
+from auvdepth.design.gain_margin import check_gain_margin
 from auvdepth.design.tuning import TuningResult, tune
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.ipdt import IDENTIFICATION_METHODS, PAPER_IPDT, IPDTFit, IPDTModel, identify
@@ -30,6 +31,14 @@ from auvdepth.models.transfer import TransferFunctionModel, step_response
 from auvdepth.models.vehicle import Vehicle, load_vehicle
 from auvdepth.simulation.linear import simulate
 from auvdepth.simulation.results import SimulationResult
+from auvdepth.validation import (
+    PHASE_MARGIN,
+    SAMPLE_TIME,
+    TIME_CONSTANT,
+    TIME_SPAN,
+    check_samples,
+    shorten,
+)
 
 __all__ = ["DEFAULT_DEPTH_COMMANDS", "DesignCheck", "PaperStudy", "run_paper_study"]
 
@@ -221,6 +230,16 @@ def run_paper_study(
         Called with one line per stage.
     """
     say = progress or (lambda _msg: None)
+    # the numbers first, before any work: the runs are t_end and the command sequence long
+    t_end = TIME_SPAN.check("t_end", t_end)
+    dt = SAMPLE_TIME.check("dt", dt)
+    t_cmd = max(commands[-1][0] + 25.0, t_end)
+    check_samples(f"the longest run ({shorten(t_cmd)} s) / dt", t_cmd, dt)
+    check_gain_margin(recommended_gain_margin)
+    if recommended_phase_margin is not None:
+        PHASE_MARGIN.check("recommended_phase_margin", recommended_phase_margin)
+    if observer_time_constant is not None:
+        TIME_CONSTANT.check("observer_time_constant", observer_time_constant)
     veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
     say("model: linear depth-plane model, transfer function, errata")
     analysis = analyse_model(veh, convention)
@@ -291,7 +310,6 @@ def run_paper_study(
     )
 
     say("simulate: depth-command sequence (Fig. 6) on the IPDT and the full model")
-    t_cmd = max(commands[-1][0] + 25.0, t_end)
     mid = table_ii[1].gains
     command_runs = {
         "paper Am=2 on paper IPDT": simulate(

@@ -52,7 +52,15 @@ from auvdepth.simulation.linear import simulate
 from auvdepth.simulation.plants import PlantBatch
 from auvdepth.simulation.results import BatchMetrics, SimulationResult
 from auvdepth.studies.scaleout import Progress, execute, resolve_progress
-from auvdepth.validation import non_negative, positive
+from auvdepth.validation import (
+    DELAY,
+    DEPTH,
+    SAMPLE_TIME,
+    TIME_CONSTANT,
+    TIME_SPAN,
+    positive,
+    shorten,
+)
 
 __all__ = [
     "MAX_SAMPLES",
@@ -545,20 +553,20 @@ def robustness_study(
     """
     t_start = time.perf_counter()
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)):
-        raise InputError(f"samples must be an integer, got {samples!r}")
+        raise InputError(f"samples must be an integer, got {shorten(samples)}")
     if not 1 <= samples <= MAX_SAMPLES:
-        raise InputError(f"samples must be in 1 .. {MAX_SAMPLES}, got {samples}")
+        raise InputError(f"samples must be in 1 .. {MAX_SAMPLES}, got {shorten(int(samples))}")
     for name, val in (
         ("chunk_size", chunk_size),
         ("keep", keep),
         ("margin_samples", margin_samples),
     ):
         if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 0:
-            raise InputError(f"{name} must be a non-negative integer, got {val!r}")
+            raise InputError(f"{name} must be a non-negative integer, got {shorten(val)}")
     if chunk_size < 1:
         raise InputError("chunk_size must be >= 1")
     if keep > 10_000:
-        raise InputError(f"keep at most 10000 trajectories, got {keep}")
+        raise InputError(f"keep at most 10000 trajectories, got {shorten(keep)}")
     if dask is not None and not isinstance(dask, str):
         raise InputError("dask must be 'local' or a scheduler address")
     dask_timeout = positive("dask_timeout", dask_timeout)
@@ -576,13 +584,13 @@ def robustness_study(
         seed=int(seed),
         gains=design,
         nominal_ipdt=nominal_ipdt,
-        t_end=positive("t_end", t_end),
-        dt=positive("dt", dt),
-        step=float(step),
+        t_end=TIME_SPAN.check("t_end", t_end),
+        dt=SAMPLE_TIME.check("dt", dt),
+        step=DEPTH.check("step", step),
         saturation=sat,
         rate_limit=rate_limit,
-        actuator_time_constant=non_negative("actuator_time_constant", tau),
-        extra_delay=non_negative("extra_delay", extra_delay),
+        actuator_time_constant=TIME_CONSTANT.allowing_zero().check("actuator_time_constant", tau),
+        extra_delay=DELAY.check("extra_delay", extra_delay),
         keep=min(int(keep), int(samples)),
         margin_samples=min(int(margin_samples), int(samples)),
         backend=chosen,

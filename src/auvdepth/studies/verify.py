@@ -59,7 +59,19 @@ from auvdepth.simulation.metrics import NonlinearMetrics, manoeuvre_metrics
 from auvdepth.simulation.nonlinear import simulate_nonlinear
 from auvdepth.simulation.results import NonlinearResult, SimulationResult
 from auvdepth.textformat import json_safe
-from auvdepth.validation import finite, positive
+from auvdepth.validation import (
+    DEPTH_CHANGE,
+    RATE_LIMIT,
+    SAMPLE_TIME,
+    SPEED,
+    STERN_PLANE_LIMIT,
+    TIME_CONSTANT,
+    TIME_SPAN,
+    TOLERANCE,
+    check_samples,
+    finite,
+    shorten,
+)
 
 __all__ = [
     "DEFAULT_STEPS",
@@ -213,15 +225,7 @@ def _check_inputs(
             f"{', '.join(IDENTIFICATION_METHODS)}"
         )
 
-    def check_speed(name: str, u: float) -> float:
-        u = finite(name, u)
-        if u <= 0.0:
-            raise InputError(
-                f"{name} must be > 0 m/s (the model is linearised about forward motion), got {u:g}"
-            )
-        return u
-
-    u0 = None if speed is None else check_speed("speed", speed)
+    u0 = None if speed is None else SPEED.check("speed", speed)
     if isinstance(steps, (int, float)):
         steps = (steps,)
     try:
@@ -233,15 +237,20 @@ def _check_inputs(
     for s in step_list:
         if s <= 0.0:
             raise InputError(
-                f"each step must be a depth change > 0 m (a dive from z = 0), got {s:g}"
+                f"each step must be a depth change > 0 m (a dive from z = 0), got {shorten(s)}"
             )
-    dt = positive("dt", dt, "the sample time must be positive [s]")
+        DEPTH_CHANGE.check("step", s)
     if t_end is not None:
-        t_end = positive("t_end", t_end, "the simulation end time must be positive [s]")
+        t_end = TIME_SPAN.check("t_end", t_end)
+    dt = SAMPLE_TIME.check("dt", dt)
+    if t_end is not None:
         if dt > t_end:
-            raise InputError(f"dt = {dt:g} s is longer than t_end = {t_end:g} s")
-    tolerance = positive("tolerance", tolerance, "give it as a fraction of the step, e.g. 0.02")
-    off = tuple(check_speed("off-design speed", u) for u in (speeds or ()))
+            raise InputError(
+                f"dt = {shorten(dt)} s is longer than t_end = {shorten(t_end)} s; give dt <= t_end"
+            )
+        check_samples("t_end / dt", t_end, dt)
+    tolerance = TOLERANCE.check("tolerance", tolerance)
+    off = tuple(SPEED.check("off-design speed", u) for u in (speeds or ()))
     return u0, step_list, dt, t_end, tolerance, off
 
 
@@ -917,13 +926,11 @@ def run_verification(
     elif isinstance(saturation, (int, float)) and saturation == math.inf:
         sat = math.inf
     else:
-        sat = positive("saturation", saturation, "give the travel limit in rad, math.inf for none")
+        sat = STERN_PLANE_LIMIT.check("saturation", saturation)
     if rate_limit is not None:
-        rate_limit = positive("rate_limit", rate_limit, "give it in rad/s, or None for none")
+        rate_limit = RATE_LIMIT.check("rate_limit", rate_limit)
     tau = veh.actuator_time_constant if actuator_time_constant is None else actuator_time_constant
-    tau = finite("actuator_time_constant", tau)
-    if tau < 0.0:
-        raise InputError(f"actuator_time_constant must be >= 0 s, got {tau:g}")
+    tau = TIME_CONSTANT.allowing_zero().check("actuator_time_constant", tau)
 
     say("model: linear depth-plane model, transfer function, stability and phase")
     analysis = analyse_model(veh, convention, u0)
