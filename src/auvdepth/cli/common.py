@@ -5,17 +5,89 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from auvdepth import validation as v
+
 
 class Parser(argparse.ArgumentParser):
-    """ArgumentParser whose errors are one line and exit status 2."""
+    """ArgumentParser whose errors are one line and exit status 2.
+
+    A numeric flag's help ends with its allowed values when its type is a :class:`Number`.
+    """
 
     def error(self, message: str) -> Any:
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+    def add_argument(self, *args: Any, **kwargs: Any) -> argparse.Action:
+        kind = kwargs.get("type")
+        if isinstance(kind, Number) and kwargs.get("help"):
+            kwargs["help"] = f"{kwargs['help']}; allowed: {kind.describe()}"
+        return super().add_argument(*args, **kwargs)
+
+
+class Number:
+    """The ``type`` of a numeric flag: a float (or int) within stated bounds.
+
+    A value outside them is refused while the command line is parsed, with one line that
+    names the flag, the quantity, the value, the allowed range and the fix: the message of
+    the same check the library functions the command calls make (:mod:`auvdepth.validation`).
+
+    Parameters
+    ----------
+    bounds : Bounds or None
+        Allowed values of a float flag (None for an integer flag).
+    name : str
+        The quantity, as the library names it (``'t_end'``, ``'dead time d'``).
+    low, high : int
+        The range of an integer flag (``bounds`` None).
+    fix : str
+        How to give a valid integer.
+    """
+
+    def __init__(
+        self, bounds: Any, name: str, *, low: int = 0, high: int = 0, fix: str = ""
+    ) -> None:
+        self.bounds, self.name = bounds, name
+        self.integer = bounds is None
+        self.low, self.high, self.fix = low, high, fix
+        self.__name__ = "integer" if self.integer else "number"  # argparse's name of the type
+
+    def describe(self) -> str:
+        return f"[{self.low}, {self.high}]" if self.integer else str(self.bounds.describe())
+
+    def __call__(self, text: str) -> float | int:
+        from auvdepth.errors import InputError
+        from auvdepth.validation import check_integer, shorten
+
+        try:
+            if self.integer:
+                digits = text.strip().lstrip("+-").replace("_", "")
+                if digits.isdigit() and len(digits) > 4000:  # more than int() converts
+                    raise InputError(
+                        f"{self.name} must be in {self.describe()}, got an integer of "
+                        f"{len(digits)} digits"
+                    )
+                try:
+                    n = int(text, 10)
+                except ValueError:
+                    raise InputError(
+                        f"{self.name} must be an integer in {self.describe()}, got {shorten(text)}"
+                    ) from None
+                return check_integer(self.name, n, self.low, self.high, self.fix)
+            try:
+                x = float(text)
+            except ValueError:
+                raise InputError(
+                    f"{self.name} must be a number in {self.describe()}, got {shorten(text)}"
+                ) from None
+            return self.bounds.check(self.name, x)  # type: ignore[no-any-return]
+        except InputError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def emit(text: str) -> None:
@@ -47,7 +119,7 @@ def convention_arg(p: argparse.ArgumentParser) -> None:
 def speed_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--speed",
-        type=float,
+        type=Number(v.SPEED, "speed"),
         default=None,
         metavar="M_PER_S",
         help="forward speed u0 [m/s] (default: the vehicle's nominal speed)",
@@ -63,9 +135,10 @@ def parse_disturbance(spec: str) -> Any:
 
     Formats (angles in degrees of equivalent stern-plane angle, times in seconds):
     ``constant:ANGLE``, ``step:ANGLE@TIME``, ``ramp:RATE/s@TIME`` (RATE in deg/s, starting
-    from 0 at TIME), e.g. ``constant:2``, ``step:-1.5@20``, ``ramp:0.05/s@10``.
+    from 0 at TIME), e.g. ``constant:2``, ``step:-1.5@20``, ``ramp:0.05/s@10``. The angle is
+    at most 90 deg and the rate 90 deg/s in magnitude, the time in [0, 1e6] s
+    (:data:`auvdepth.validation.LOAD`, :data:`~auvdepth.validation.LOAD_RATE`).
     """
-    import math
 
     from auvdepth.errors import InputError
     from auvdepth.simulation.linear import LoadDisturbance
@@ -79,21 +152,28 @@ def parse_disturbance(spec: str) -> Any:
     if not sep or kind not in ("constant", "step", "ramp"):
         raise InputError(usage)
     value_text, at, time_text = rest.partition("@")
-    try:
-        if kind == "constant":
-            if at:
-                raise InputError("a constant load acts from t = 0; use step:DEG@SECONDS")
-            return LoadDisturbance.constant(math.radians(float(value_text)))
-        if not at:
-            raise InputError(usage)
-        start = float(time_text)
-        if kind == "step":
-            return LoadDisturbance.step(math.radians(float(value_text)), start)
-        if not value_text.endswith("/s"):
-            raise InputError(usage)
-        return LoadDisturbance.ramp(math.radians(float(value_text[:-2])), start)
-    except ValueError:
-        raise InputError(usage) from None
+
+    def number(text: str) -> float:
+        try:
+            return float(text)
+        except ValueError:
+            raise InputError(usage) from None
+
+    if kind == "constant":
+        if at:
+            raise InputError("a constant load acts from t = 0; use step:DEG@SECONDS")
+        angle = v.LOAD.in_degrees().check("--disturbance angle", number(value_text))
+        return LoadDisturbance.constant(math.radians(angle))
+    if not at:
+        raise InputError(usage)
+    start = v.TIME_SPAN.allowing_zero().check("--disturbance time", number(time_text))
+    if kind == "step":
+        angle = v.LOAD.in_degrees().check("--disturbance angle", number(value_text))
+        return LoadDisturbance.step(math.radians(angle), start)
+    if not value_text.endswith("/s"):
+        raise InputError(usage)
+    rate = v.LOAD_RATE.in_degrees().check("--disturbance rate", number(value_text[:-2]))
+    return LoadDisturbance.ramp(math.radians(rate), start)
 
 
 def parse_commands(text: str) -> list[tuple[float, float]]:
@@ -175,7 +255,6 @@ def ipdt_for_tuning(args: argparse.Namespace) -> Any:
 
 
 def gains_from_args(args: argparse.Namespace) -> tuple[Any, list[str]]:
-    import math
 
     from auvdepth.errors import InputError
     from auvdepth.models.controller import ControllerGains
@@ -298,14 +377,14 @@ def refuse_existing(out: str) -> None:
 def _ipdt_args(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument(
         "--gain",
-        type=float,
+        type=Number(v.INTEGRATING_GAIN, "gain K"),
         default=None,
         metavar="K",
         help=f"{what}: integrating gain K [m/(s rad)] of K e^(-ds)/s (with --dead-time)",
     )
     p.add_argument(
         "--dead-time",
-        type=float,
+        type=Number(v.DELAY, "dead time d"),
         default=None,
         metavar="D",
         help="IPDT dead time d [s] (with --gain)",
@@ -347,17 +426,18 @@ def rule_args(p: argparse.ArgumentParser, required: bool = False) -> None:
     )
     p.add_argument(
         "--gain-margin",
-        type=float,
+        type=Number(v.GAIN_MARGIN, "gain margin Am"),
         default=None,
         metavar="AM",
-        help="gain-margin specification Am [-] for rules that take one",
+        help="gain-margin specification Am [-] for rules that take one ('paper'; "
+        "'gain-margin': Am > 1)",
     )
     p.add_argument(
         "--phase-margin-deg",
-        type=float,
+        type=Number(v.PHASE_MARGIN.in_degrees(), "phase margin"),
         default=None,
         metavar="PM",
-        help="phase-margin specification [deg] for rules that take one",
+        help="phase-margin specification [deg] for rules that take one ('gain-margin')",
     )
     from auvdepth.models.ipdt import IDENTIFICATION_METHODS
 

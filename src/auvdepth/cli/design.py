@@ -6,7 +6,8 @@ import argparse
 import sys
 from typing import Any
 
-from auvdepth.cli.common import emit, ipdt_from_args, json_arg, tune_plant_args
+from auvdepth import validation as v
+from auvdepth.cli.common import Number, emit, ipdt_from_args, json_arg, tune_plant_args
 from auvdepth.textformat import dumps, fmt, table
 
 
@@ -220,7 +221,7 @@ def register(sub: Any) -> None:
     p.add_argument("--rule", default=None, metavar="NAME", help="tuning rule (see --list)")
     p.add_argument(
         "--gain-margin",
-        type=float,
+        type=Number(v.GAIN_MARGIN, "gain margin Am"),
         default=None,
         metavar="AM",
         help="gain margin specification Am [-] (rules 'paper', 'gain-margin'; "
@@ -228,7 +229,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--phase-margin-deg",
-        type=float,
+        type=Number(v.PHASE_MARGIN.in_degrees(), "phase margin"),
         default=None,
         metavar="PM",
         help="phase margin specification [deg] (rule 'gain-margin': both met "
@@ -236,7 +237,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--closed-loop-time-constant",
-        type=float,
+        type=Number(v.TIME_CONSTANT.allowing_zero(), "closed_loop_time_constant"),
         default=None,
         metavar="SECONDS",
         help="closed-loop time constant [s] for the SIMC rules (default: d)",
@@ -261,17 +262,32 @@ def register(sub: Any) -> None:
     tune_plant_args(p, fit=False)
     p.add_argument(
         "--extra-delay",
-        type=float,
+        type=Number(v.DELAY, "extra_delay"),
         default=0.0,
         metavar="SECONDS",
         help="input delay added to the vehicle's full model [s] (default 0)",
     )
-    p.add_argument("--kp", type=float, required=True, help="proportional gain [rad/m]")
-    p.add_argument("--ki", type=float, default=0.0, help="integral gain [rad/(m s)]")
-    p.add_argument("--kd", type=float, default=0.0, help="derivative gain [rad s/m]")
+    p.add_argument(
+        "--kp",
+        type=Number(v.GIVEN_CONTROLLER_GAIN, "kp"),
+        required=True,
+        help="proportional gain [rad/m]",
+    )
+    p.add_argument(
+        "--ki",
+        type=Number(v.GIVEN_CONTROLLER_GAIN, "ki"),
+        default=0.0,
+        help="integral gain [rad/(m s)]",
+    )
+    p.add_argument(
+        "--kd",
+        type=Number(v.GIVEN_CONTROLLER_GAIN, "kd"),
+        default=0.0,
+        help="derivative gain [rad s/m]",
+    )
     p.add_argument(
         "--derivative-filter-time",
-        type=float,
+        type=Number(v.TIME_CONSTANT.allowing_zero(), "derivative_filter_time"),
         default=0.0,
         metavar="TF",
         help="derivative filter time constant [s] (default 0)",

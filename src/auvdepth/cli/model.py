@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from auvdepth.cli.common import convention_arg, emit, json_arg, speed_arg, vehicle_arg
+from auvdepth import validation as v
+from auvdepth.cli.common import Number, convention_arg, emit, json_arg, speed_arg, vehicle_arg
 from auvdepth.textformat import dumps, fmt, matrix, poly, table
 
 
@@ -17,12 +18,12 @@ def _cmd_presets(args: argparse.Namespace) -> int:
     if args.json:
         emit(dumps([v.summary() for v in vehicles]))
         return 0
-    rows = [[v.name, v.title, fmt(v.length), fmt(v.speed), v.default_convention] for v in vehicles]
+    rows = [[x.name, x.title, fmt(x.length), fmt(x.speed), x.default_convention] for x in vehicles]
     emit(table(["name", "vehicle", "L [m]", "u0 [m/s]", "convention"], rows))
-    for v in vehicles:
-        emit(f"\n{v.name}: {v.provenance.get('citation', '')}")
-        if v.provenance.get("origin"):
-            emit(f"  origin: {v.provenance['origin']}")
+    for x in vehicles:
+        emit(f"\n{x.name}: {x.provenance.get('citation', '')}")
+        if x.provenance.get("origin"):
+            emit(f"  origin: {x.provenance['origin']}")
     return 0
 
 
@@ -193,7 +194,7 @@ def register(sub: Any, only: str | None = None) -> None:
     )
     p.add_argument(
         "--window",
-        type=float,
+        type=Number(v.TIME_SPAN, "window"),
         default=None,
         metavar="SECONDS",
         help="time window of the fit error and of the least-squares fit [s] "

@@ -6,7 +6,15 @@ import argparse
 import sys
 from typing import Any
 
-from auvdepth.cli.common import check_out_folder, convention_arg, emit, json_arg, vehicle_arg
+from auvdepth import validation as v
+from auvdepth.cli.common import (
+    Number,
+    check_out_folder,
+    convention_arg,
+    emit,
+    json_arg,
+    vehicle_arg,
+)
 from auvdepth.textformat import dumps
 
 #: This module's commands and their one-line help (``auvdepth --help`` lists them).
@@ -59,6 +67,8 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
 def register(sub: Any) -> None:
     """Add ``robustness`` to the ``auvdepth`` parser."""
     from auvdepth.design.tuning import rule_names
+    from auvdepth.studies.robustness import MAX_SAMPLES
+    from auvdepth.studies.scaleout import DASK_TIMEOUT_MAX
 
     p = sub.add_parser(
         "robustness",
@@ -80,24 +90,28 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--gain-margin",
-        type=float,
+        type=Number(v.GAIN_MARGIN, "gain margin Am"),
         default=2.0,
         metavar="AM",
         help="Am [-] for the rules that take one (default 2)",
     )
     p.add_argument(
-        "--samples", type=int, default=1000, metavar="N", help="number of variants (default 1000)"
+        "--samples",
+        type=Number(None, "samples", low=1, high=MAX_SAMPLES),
+        default=1000,
+        metavar="N",
+        help="number of variants (default 1000)",
     )
     p.add_argument(
         "--spread",
-        type=float,
+        type=Number(v.SPREAD.scaled(100.0, "%"), "spread"),
         default=20.0,
         metavar="PCT",
         help="spread of each coefficient [%%], 0 <= PCT < 100 (default 20)",
     )
     p.add_argument(
         "--speed-spread",
-        type=float,
+        type=Number(v.SPREAD.scaled(100.0, "%"), "speed_spread"),
         default=0.0,
         metavar="PCT",
         help="spread of the forward speed [%%] (default 0)",
@@ -108,26 +122,43 @@ def register(sub: Any) -> None:
         default="linear",
         help="perturb the vehicle's linear model (default) or IPDT K and d",
     )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--seed",
+        type=Number(None, "seed", low=0, high=2**64 - 1),
+        default=0,
+        help="random seed (default 0)",
+    )
     p.add_argument(
         "--margins",
-        type=int,
+        type=Number(None, "margin_samples", low=0, high=MAX_SAMPLES),
         default=1000,
         metavar="N",
         help="variants whose exact-delay margins are computed (default 1000)",
     )
     p.add_argument(
-        "--t-end", type=float, default=60.0, metavar="SECONDS", help="duration [s] (default 60)"
+        "--t-end",
+        type=Number(v.TIME_SPAN, "t_end"),
+        default=60.0,
+        metavar="SECONDS",
+        help="duration [s] (default 60)",
     )
     p.add_argument(
-        "--dt", type=float, default=0.01, metavar="SECONDS", help="sample time [s] (default 0.01)"
+        "--dt",
+        type=Number(v.SAMPLE_TIME, "dt"),
+        default=0.01,
+        metavar="SECONDS",
+        help="sample time [s] (default 0.01)",
     )
     p.add_argument(
-        "--step", type=float, default=1.0, metavar="METRES", help="depth step [m] (default 1)"
+        "--step",
+        type=Number(v.DEPTH, "step"),
+        default=1.0,
+        metavar="METRES",
+        help="depth step [m] (default 1)",
     )
     p.add_argument(
         "--chunk-size",
-        type=int,
+        type=Number(None, "chunk_size", low=1, high=MAX_SAMPLES),
         default=10_000,
         metavar="N",
         help="variants per chunk / Dask task (default 10000; bounds memory)",
@@ -148,7 +179,12 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--dask-timeout",
-        type=float,
+        type=Number(
+            v.Bounds(
+                0.0, DASK_TIMEOUT_MAX, "s", "give a number of seconds, e.g. 10", low_open=True
+            ),
+            "dask_timeout",
+        ),
         default=10.0,
         metavar="SECONDS",
         help="give up on an unreachable or silent scheduler after this long, "

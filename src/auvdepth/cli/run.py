@@ -6,7 +6,9 @@ import argparse
 import sys
 from typing import Any
 
+from auvdepth import validation as v
 from auvdepth.cli.common import (
+    Number,
     atomic_write,
     check_writable,
     convention_arg,
@@ -246,17 +248,32 @@ def register(sub: Any) -> None:
     plant_args(p)
     p.add_argument(
         "--extra-delay",
-        type=float,
+        type=Number(v.DELAY, "extra_delay"),
         default=0.0,
         metavar="SECONDS",
         help="input delay added to the plant's own [s] (default 0)",
     )
-    p.add_argument("--kp", type=float, default=None, help="proportional gain [rad/m]")
-    p.add_argument("--ki", type=float, default=None, help="integral gain [rad/(m s)]")
-    p.add_argument("--kd", type=float, default=None, help="derivative gain [rad s/m]")
+    p.add_argument(
+        "--kp",
+        type=Number(v.GIVEN_CONTROLLER_GAIN, "kp"),
+        default=None,
+        help="proportional gain [rad/m]",
+    )
+    p.add_argument(
+        "--ki",
+        type=Number(v.GIVEN_CONTROLLER_GAIN, "ki"),
+        default=None,
+        help="integral gain [rad/(m s)]",
+    )
+    p.add_argument(
+        "--kd",
+        type=Number(v.GIVEN_CONTROLLER_GAIN, "kd"),
+        default=None,
+        help="derivative gain [rad s/m]",
+    )
     p.add_argument(
         "--derivative-filter-time",
-        type=float,
+        type=Number(v.TIME_CONSTANT.allowing_zero(), "derivative_filter_time"),
         default=0.0,
         metavar="TF",
         help="derivative filter time constant [s] (default 0: none)",
@@ -264,7 +281,7 @@ def register(sub: Any) -> None:
     rule_args(p)
     p.add_argument(
         "--step",
-        type=float,
+        type=Number(v.DEPTH, "step"),
         default=1.0,
         metavar="METRES",
         help="depth step at t = 0 [m] (default 1)",
@@ -285,7 +302,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--saturation-deg",
-        type=float,
+        type=Number(v.STERN_PLANE_LIMIT.in_degrees(), "saturation"),
         default=None,
         metavar="DEG",
         help="stern-plane travel limit [deg] (default: the vehicle's, 30 for IPDT)",
@@ -293,14 +310,14 @@ def register(sub: Any) -> None:
     p.add_argument("--no-saturation", action="store_true", help="no travel limit")
     p.add_argument(
         "--rate-limit-deg-s",
-        type=float,
+        type=Number(v.RATE_LIMIT.in_degrees(), "rate_limit"),
         default=None,
         metavar="DEG_PER_S",
         help="stern-plane rate limit [deg/s] (default: none)",
     )
     p.add_argument(
         "--actuator-time-constant",
-        type=float,
+        type=Number(v.TIME_CONSTANT.allowing_zero(), "actuator_time_constant"),
         default=0.0,
         metavar="SECONDS",
         help="first-order actuator lag [s] (default 0)",
@@ -313,7 +330,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--observer",
-        type=float,
+        type=Number(v.TIME_CONSTANT, "observer time constant lambda"),
         default=None,
         metavar="LAMBDA",
         help="add a disturbance observer d_hat = Q(s)[(s/K) y - e^(-ds) u], Q = 1/(LAMBDA s + 1) "
@@ -322,16 +339,24 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--prefilter-time",
-        type=float,
+        type=Number(v.TIME_CONSTANT, "prefilter_time"),
         default=None,
         metavar="SECONDS",
         help="first-order reference pre-filter time constant [s]",
     )
     p.add_argument(
-        "--t-end", type=float, default=30.0, metavar="SECONDS", help="duration [s] (default 30)"
+        "--t-end",
+        type=Number(v.TIME_SPAN, "t_end"),
+        default=30.0,
+        metavar="SECONDS",
+        help="duration [s] (default 30)",
     )
     p.add_argument(
-        "--dt", type=float, default=0.01, metavar="SECONDS", help="sample time [s] (default 0.01)"
+        "--dt",
+        type=Number(v.SAMPLE_TIME, "dt"),
+        default=0.01,
+        metavar="SECONDS",
+        help="sample time [s] (default 0.01)",
     )
     p.add_argument(
         "--csv",
@@ -382,14 +407,14 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--gain-margin",
-        type=float,
+        type=Number(v.EXACT_GAIN_MARGIN, "gain margin Am"),
         default=2.0,
         metavar="AM",
         help="gain margin of the recommended design (default 2)",
     )
     p.add_argument(
         "--phase-margin-deg",
-        type=float,
+        type=Number(v.PHASE_MARGIN.in_degrees().allowing_zero(), "phase margin"),
         default=60.0,
         metavar="PM",
         help="phase margin of the recommended design [deg] (default 60; 0 for the "
@@ -397,21 +422,21 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--dt",
-        type=float,
+        type=Number(v.SAMPLE_TIME, "dt"),
         default=0.01,
         metavar="SECONDS",
         help="simulation sample time [s] (default 0.01)",
     )
     p.add_argument(
         "--t-end",
-        type=float,
+        type=Number(v.TIME_SPAN, "t_end"),
         default=30.0,
         metavar="SECONDS",
         help="duration of the step simulations [s] (default 30)",
     )
     p.add_argument(
         "--observer",
-        type=float,
+        type=Number(v.TIME_CONSTANT, "observer time constant lambda"),
         default=None,
         metavar="LAMBDA",
         help="disturbance-observer filter time constant [s] of the load-rejection comparison "

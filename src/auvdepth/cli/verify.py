@@ -8,7 +8,9 @@ import sys
 import time
 from typing import Any
 
+from auvdepth import validation as v
 from auvdepth.cli.common import (
+    Number,
     check_out_folder,
     convention_arg,
     emit,
@@ -27,8 +29,6 @@ COMMANDS: dict[str, str] = {
 
 def _saturation(text: str | None) -> float | None:
     """``--saturation-deg``: degrees, or ``none`` for no limit; None: the vehicle's."""
-    from auvdepth.validation import positive
-
     if text is None:
         return None
     if text.strip().lower() == "none":
@@ -41,7 +41,7 @@ def _saturation(text: str | None) -> float | None:
         raise InputError(
             f"--saturation-deg must be a number of degrees or 'none', got {text!r}"
         ) from None
-    return math.radians(positive("--saturation-deg", value, "give a positive travel limit"))
+    return math.radians(v.STERN_PLANE_LIMIT.in_degrees().check("--saturation-deg", value))
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
@@ -124,7 +124,7 @@ def register(sub: Any) -> None:
     rule_args(p)
     p.add_argument(
         "--closed-loop-time-constant",
-        type=float,
+        type=Number(v.TIME_CONSTANT.allowing_zero(), "closed_loop_time_constant"),
         default=None,
         metavar="SECONDS",
         help="closed-loop time constant [s] for the SIMC rules",
@@ -136,7 +136,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--steps",
-        type=float,
+        type=Number(v.DEPTH_CHANGE, "step"),
         nargs="+",
         default=[1.0, 20.0],
         metavar="METRES",
@@ -144,14 +144,14 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--t-end",
-        type=float,
+        type=Number(v.TIME_SPAN, "t_end"),
         default=None,
         metavar="SECONDS",
         help="duration [s] (default: long enough to settle, at least 60 s)",
     )
     p.add_argument(
         "--dt",
-        type=float,
+        type=Number(v.SAMPLE_TIME, "dt"),
         default=0.02,
         metavar="SECONDS",
         help="controller sample time and integration step [s] (default 0.02)",
@@ -164,21 +164,21 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--rate-limit-deg-s",
-        type=float,
+        type=Number(v.RATE_LIMIT.in_degrees(), "rate_limit"),
         default=None,
         metavar="DEG_PER_S",
         help="stern-plane rate limit [deg/s] (default: none)",
     )
     p.add_argument(
         "--actuator-time-constant",
-        type=float,
+        type=Number(v.TIME_CONSTANT.allowing_zero(), "actuator_time_constant"),
         default=None,
         metavar="SECONDS",
         help="first-order actuator lag [s] (default: the vehicle's)",
     )
     p.add_argument(
         "--tolerance-percent",
-        type=float,
+        type=Number(v.TOLERANCE.scaled(100.0, "%"), "tolerance"),
         default=2.0,
         metavar="PCT",
         help="verdict: largest nonlinear-vs-linear depth difference, in percent of "
@@ -186,7 +186,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--speeds",
-        type=float,
+        type=Number(v.SPEED, "off-design speed"),
         nargs="+",
         default=None,
         metavar="M_PER_S",
