@@ -727,3 +727,145 @@ def test_sigint_during_the_imports_exits_130_without_a_traceback(tmp_path):
     code, err = _signalled_verify(tmp_path, signal.SIGINT, started)
     lines = [line for line in err.splitlines() if not line.startswith("[")]  # progress
     assert code == 130 and lines == ["auvdepth verify: interrupted"], err
+
+
+# ----------------------------------------------------------- defaults and flags that apply
+
+
+def _robustness_rules() -> list[str]:
+    """The --rule choices that 'auvdepth robustness --help' lists."""
+    import argparse
+
+    from auvdepth.cli import build_parser
+
+    parser = build_parser(["robustness"])
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    rule = next(a for a in sub.choices["robustness"]._actions if a.dest == "rule")
+    return list(rule.choices)
+
+
+def test_robustness_help_lists_every_rule():
+    from auvdepth.design.rules import rule_names
+
+    assert _robustness_rules() == list(rule_names())
+
+
+FAST_RUNS = {
+    "tune": ["tune", "--json"],
+    "simulate": ["simulate", "--t-end", "2", "--dt", "0.1", "--json"],
+    "verify": ["verify", "--t-end", "4", "--dt", "0.1", "--steps", "1", "--quiet", "--json"],
+    "robustness": [
+        "robustness", "--samples", "5", "--margins", "2", "--t-end", "2", "--dt", "0.1",
+        "--no-progress", "--json",
+    ],
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("command", list(FAST_RUNS))
+@pytest.mark.parametrize("rule", _robustness_rules())
+def test_every_rule_runs_with_its_default_specification(capsys, command, rule):
+    # --gain-margin defaults to 2 for the rules that take one ('paper', 'gain-margin')
+    # and to none for the others, which refuse one
+    code, out, err = run(capsys, *FAST_RUNS[command], "--rule", rule)
+    assert code == 0, err
+    data = json.loads(out)
+    if command == "tune":
+        assert data["rule"] == rule
+        takes = rule in ("paper", "gain-margin")
+        assert data["specification"]["gain_margin"] == (2.0 if takes else None)
+
+
+def test_a_gain_margin_for_a_rule_without_one_is_refused_with_the_rules_that_take_one(capsys):
+    code, _, err = run(capsys, *FAST_RUNS["robustness"], "--rule", "zn-pid", "--gain-margin", "3")
+    assert code == 2 and len(err.splitlines()) == 1
+    assert "'zn-pid' does not take gain_margin; rules that do: paper, gain-margin" in err
+
+
+def test_plot_states_is_written_without_plot(capsys, tmp_path):
+    import matplotlib.image
+
+    path = tmp_path / "states.png"
+    code, _, err = run(capsys, "simulate", "--kp", "0.2", "--t-end", "2", "--dt", "0.1",
+                       "--plot-states", str(path))  # fmt: skip
+    assert code == 0, err
+    assert matplotlib.image.imread(path).shape[2] in (3, 4)  # a PNG image
+
+
+def test_plot_states_on_an_ipdt_plant_is_refused_before_the_work(capsys, tmp_path):
+    path = tmp_path / "states.png"
+    code, out, err = run(capsys, "simulate", *PAPER_PD_ON_IPDT, "--plot-states", str(path))
+    assert code == 2 and out == "" and len(err.splitlines()) == 1
+    assert "--plot-states does not apply to an IPDT plant" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_paper_designs_honour_strict(capsys):
+    argv = ["verify", "--paper-designs", "--dt", "0.5", "--steps", "1", "--quiet", "--json"]
+    code, out, _ = run(capsys, *argv)
+    assert code == 0
+    verified = [v["verified"] for v in json.loads(out)["verifications"]]
+    code, out, _ = run(capsys, *argv, "--strict")
+    assert code == (0 if all(verified) else 1)
+    assert [v["verified"] for v in json.loads(out)["verifications"]] == verified
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [["--out", "OUT"], ["--rule", "paper"], ["--vehicle", "dsrv"], ["--t-end", "90"]],
+)
+def test_paper_designs_refuse_the_flags_of_one_design_before_the_work(capsys, tmp_path, extra):
+    extra = [str(tmp_path / "v") if x == "OUT" else x for x in extra]
+    code, out, err = run(capsys, "verify", "--paper-designs", "--quiet", *extra)
+    assert code == 2 and out == "" and len(err.splitlines()) == 1
+    assert f"{extra[0]} does not apply with --paper-designs" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["simulate", *PAPER_PD_ON_IPDT, "--speed", "3"], "--speed does not apply to an IPDT"),
+        (["simulate", *PAPER_PD_ON_IPDT, "--vehicle", "dsrv"], "--vehicle does not apply"),
+        (["simulate", "--kp", "1", "--gain-margin", "3"], "--gain-margin does not apply without"),
+        (["simulate", "--kp", "1", "--phase-margin-deg", "50"], "--phase-margin-deg does not"),
+        (["simulate", "--kp", "1", "--fit-method", "least-squares"], "--fit-method does not"),
+        (["simulate", "--rule", "paper", "--derivative-filter-time", "0.1"], "--rule design"),
+        (["simulate", "--kp", "1", "--commands", "0:1", "--step", "3"], "with --commands"),
+        (["simulate", "--kp", "1", "--no-saturation", "--saturation-deg", "9"], "--no-saturation"),
+        (["tune", "--list", "--rule", "paper"], "--rule does not apply with --list"),
+        (["tune", "--compare", "--rule", "paper"], "--rule does not apply with --compare"),
+        (["tune", "--rule", "paper", "--speed", "3"], "--speed does not apply without --vehicle"),
+        (["tune", "--rule", "zn-pid", "--fit-method", "frequency"], "without --vehicle"),
+        (["margins", "--gain", "1", "--dead-time", "1", "--kp", "1", "--extra-delay", "1"],
+         "--extra-delay does not apply without --vehicle"),
+        (["model", "--compare-conventions", "--convention", "fossen"], "--convention does not"),
+        (["verify", "--rule", "paper", "--force"], "--force does not apply without --out"),
+        (["robustness", "--force"], "--force does not apply without --out"),
+        (["robustness", "--dask-timeout", "5"], "--dask-timeout does not apply without --dask"),
+    ],
+)  # fmt: skip
+def test_a_flag_that_cannot_apply_is_refused_with_its_reason(capsys, argv, needle):
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == "" and len(err.splitlines()) == 1, err
+    assert needle in err
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["simulate", "--kp", "1", "--csv", ""], "output file name is empty"),
+        (["reproduce", "--out", ""], "output folder name is empty"),
+        (["reproduce", "--phase-margin-deg=-inf"], "finite number in [0, 180) deg, got -inf"),
+        (["reproduce", "--phase-margin-deg=-5"], "phase margin must be >= 0 deg"),
+    ],
+)
+def test_empty_outputs_and_a_negative_phase_margin_are_refused(capsys, argv, needle):
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == "" and len(err.splitlines()) == 1, err
+    assert needle in err
+
+
+def test_a_huge_integer_is_shown_by_its_magnitude(capsys):
+    code, _, err = run(capsys, "robustness", "--samples", "1" + "0" * 308)
+    assert code == 2 and len(err.splitlines()) == 1
+    assert "got 1e+308" in err and "0" * 20 not in err

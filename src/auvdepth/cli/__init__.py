@@ -89,6 +89,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 parser.print_help(sys.stderr)
                 return 2
             name = f"auvdepth {args.command}"
+            args.given = _given(parser, args)
             handler: Handler = args.handler
             status = handler(args)
         except KeyboardInterrupt as exc:
@@ -109,6 +110,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         if received:  # an interrupt that some library code swallowed
             return _interrupted(name, received)
         return status
+
+
+def _given(parser: argparse.ArgumentParser, args: argparse.Namespace) -> frozenset[str]:
+    """The flags of the command whose value is not their default (given on the command line
+    with another value), as option strings: a flag that cannot apply is refused by name."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    command = sub.choices[args.command]
+    return frozenset(
+        a.option_strings[-1]
+        for a in command._actions
+        if a.option_strings and getattr(args, a.dest, a.default) != a.default
+    )
 
 
 def _interrupted(name: str, received: list[int], exc: BaseException | None = None) -> int:

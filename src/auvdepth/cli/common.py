@@ -90,6 +90,36 @@ class Number:
             raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+#: Gain margin Am [-] of the rules that take one ('paper', 'gain-margin') when
+#: --gain-margin is not given; the other rules are given none (they refuse one).
+DEFAULT_GAIN_MARGIN = 2.0
+
+
+def rule_gain_margin(rule: str | None, gain_margin: float | None) -> float | None:
+    """--gain-margin for a rule: as given, else 2 for the rules that take one, else None."""
+    if gain_margin is not None or rule is None:
+        return gain_margin
+    from auvdepth.design.rules import RULES
+
+    r = RULES.get(rule)
+    return DEFAULT_GAIN_MARGIN if r is not None and "gain_margin" in r.parameters else None
+
+
+def refuse(args: argparse.Namespace, flags: tuple[str, ...], why: str) -> None:
+    """Refuse the first of ``flags`` given on the command line: it cannot apply, ``why``.
+
+    ``args.given`` holds the flags given with a value other than their default (set by
+    :func:`auvdepth.cli.main`); a flag that cannot apply is refused with its reason, never
+    silently ignored.
+    """
+    from auvdepth.errors import InputError
+
+    given = getattr(args, "given", frozenset())
+    for flag in flags:
+        if flag in given:
+            raise InputError(f"{flag} does not apply {why}")
+
+
 def emit(text: str) -> None:
     sys.stdout.write(text if text.endswith("\n") else text + "\n")
 
@@ -267,7 +297,12 @@ def gains_from_args(args: argparse.Namespace) -> tuple[Any, list[str]]:
 
         ipdt = ipdt_for_tuning(args)
         pm = None if args.phase_margin_deg is None else math.radians(args.phase_margin_deg)
-        res = tune(args.rule, ipdt, gain_margin=args.gain_margin, phase_margin=pm)
+        res = tune(
+            args.rule,
+            ipdt,
+            gain_margin=rule_gain_margin(args.rule, args.gain_margin),
+            phase_margin=pm,
+        )
         notes += [
             f"rule {args.rule} on K = {ipdt.gain:.4g}, d = {ipdt.dead_time:.4g} s: "
             f"kp = {res.gains.kp:.4g}, ki = {res.gains.ki:.4g}, kd = {res.gains.kd:.4g}"
@@ -429,8 +464,8 @@ def rule_args(p: argparse.ArgumentParser, required: bool = False) -> None:
         type=Number(v.GAIN_MARGIN, "gain margin Am"),
         default=None,
         metavar="AM",
-        help="gain-margin specification Am [-] for rules that take one ('paper'; "
-        "'gain-margin': Am > 1)",
+        help="gain-margin specification Am [-] for the rules that take one ('paper'; "
+        "'gain-margin': Am > 1; default 2 for them, refused by the others)",
     )
     p.add_argument(
         "--phase-margin-deg",

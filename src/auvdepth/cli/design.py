@@ -7,11 +7,34 @@ import sys
 from typing import Any
 
 from auvdepth import validation as v
-from auvdepth.cli.common import Number, emit, ipdt_from_args, json_arg, tune_plant_args
+from auvdepth.cli.common import (
+    DEFAULT_GAIN_MARGIN,
+    Number,
+    emit,
+    ipdt_from_args,
+    json_arg,
+    refuse,
+    rule_gain_margin,
+    tune_plant_args,
+)
 from auvdepth.textformat import dumps, fmt, table
 
 
 # ------------------------------------------------------------------------ tune/margins
+def _refuse_unused_plant(args: argparse.Namespace, fit: bool = True) -> None:
+    """The vehicle flags need --vehicle; --fit-method needs a vehicle to fit."""
+    if args.vehicle is None:
+        refuse(args, ("--convention", "--speed"), "without --vehicle")
+        if fit:
+            refuse(args, ("--fit-method",), "without --vehicle (it fits the vehicle's IPDT model)")
+    elif fit and (args.gain is not None or args.dead_time is not None):
+        refuse(
+            args,
+            ("--fit-method",),
+            "with --gain/--dead-time: the given IPDT model is tuned, not a fit of --vehicle",
+        )
+
+
 def _tuning_plant(args: argparse.Namespace) -> tuple[Any, Any, str]:
     """(IPDT model, full model or None, description) for tune/margins."""
     from auvdepth.analysis.model import load_depth_transfer_function
@@ -61,7 +84,9 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
     from auvdepth.design.tuning import RULES, compare_rules, tune
 
+    others = tuple(sorted(args.given - {"--list", "--json"}))
     if args.list:
+        refuse(args, others, "with --list, which lists the rules")
         if args.json:
             emit(dumps([r.to_dict() for r in RULES.values()]))
         else:
@@ -71,9 +96,17 @@ def _cmd_tune(args: argparse.Namespace) -> int:
                     f"  specifies: {rule.specifies}\n  source:    {rule.citation}"
                 )
         return 0
+    _refuse_unused_plant(args)
+    if args.compare:
+        refuse(
+            args,
+            ("--rule", "--phase-margin-deg", "--closed-loop-time-constant"),
+            "with --compare, which tunes every rule with its default specification "
+            "(and --gain-margin)",
+        )
     plant, full, where = _tuning_plant(args)
     if args.compare:
-        am = 2.0 if args.gain_margin is None else args.gain_margin
+        am = DEFAULT_GAIN_MARGIN if args.gain_margin is None else args.gain_margin
         rows = compare_rules(plant, full, gain_margin=am)
         if args.json:
             emit(
@@ -125,7 +158,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     res = tune(
         args.rule,
         plant,
-        gain_margin=args.gain_margin,
+        gain_margin=rule_gain_margin(args.rule, args.gain_margin),
         phase_margin=pm,
         closed_loop_time_constant=args.closed_loop_time_constant,
     )
@@ -173,6 +206,9 @@ def _cmd_margins(args: argparse.Namespace) -> int:
     ipdt = ipdt_from_args(args)
     if ipdt is None and args.vehicle is None:
         raise InputError("give the plant: --gain K --dead-time D, and/or --vehicle NAME")
+    _refuse_unused_plant(args, fit=False)
+    if args.vehicle is None:
+        refuse(args, ("--extra-delay",), "without --vehicle (it delays the vehicle's full model)")
     gains = ControllerGains(
         kp=args.kp, ki=args.ki, kd=args.kd, derivative_filter_time=args.derivative_filter_time
     )
@@ -224,8 +260,8 @@ def register(sub: Any) -> None:
         type=Number(v.GAIN_MARGIN, "gain margin Am"),
         default=None,
         metavar="AM",
-        help="gain margin specification Am [-] (rules 'paper', 'gain-margin'; "
-        "default 2 with --compare)",
+        help="gain margin specification Am [-] (rules 'paper', 'gain-margin'; default 2 "
+        "for them and with --compare; refused by the other rules)",
     )
     p.add_argument(
         "--phase-margin-deg",

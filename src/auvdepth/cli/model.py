@@ -6,7 +6,15 @@ import argparse
 from typing import Any
 
 from auvdepth import validation as v
-from auvdepth.cli.common import Number, convention_arg, emit, json_arg, speed_arg, vehicle_arg
+from auvdepth.cli.common import (
+    Number,
+    convention_arg,
+    emit,
+    json_arg,
+    refuse,
+    speed_arg,
+    vehicle_arg,
+)
 from auvdepth.textformat import dumps, fmt, matrix, poly, table
 
 
@@ -32,6 +40,7 @@ def _cmd_model(args: argparse.Namespace) -> int:
     from auvdepth.analysis.model import analyse_model, compare_conventions
 
     if args.compare_conventions:
+        refuse(args, ("--convention",), "with --compare-conventions, which shows every one")
         rows = compare_conventions(args.vehicle, args.speed)
         if args.json:
             emit(dumps([r.to_dict() for r in rows]))

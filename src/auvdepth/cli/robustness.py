@@ -13,6 +13,7 @@ from auvdepth.cli.common import (
     convention_arg,
     emit,
     json_arg,
+    refuse,
     vehicle_arg,
 )
 from auvdepth.textformat import dumps
@@ -28,6 +29,10 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     from auvdepth.report.robustness import format_robustness, run_robustness
     from auvdepth.studies.scaleout import check_dask_address, check_dask_timeout
 
+    if args.out is None:
+        refuse(args, ("--force",), "without --out (it replaces an existing --out folder)")
+    if args.dask is None:
+        refuse(args, ("--dask-timeout",), "without --dask (it bounds the wait for a scheduler)")
     check_out_folder(args.out, args.force)  # before the work, not after it
     check_dask_timeout(args.dask_timeout)
     if args.dask is not None:
@@ -91,9 +96,10 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--gain-margin",
         type=Number(v.GAIN_MARGIN, "gain margin Am"),
-        default=2.0,
+        default=None,
         metavar="AM",
-        help="Am [-] for the rules that take one (default 2)",
+        help="Am [-] for the rules that take one, 'paper' and 'gain-margin' (default 2); "
+        "the other rules refuse it",
     )
     p.add_argument(
         "--samples",

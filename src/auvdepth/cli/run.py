@@ -21,6 +21,7 @@ from auvdepth.cli.common import (
     parse_disturbance,
     plant_args,
     plant_from_args,
+    refuse,
     refuse_existing,
     rule_args,
     vehicle_arg,
@@ -44,17 +45,50 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     import math
 
     from auvdepth.simulation.linear import simulate
+    from auvdepth.validation import check_samples
 
+    ipdt_plant = args.gain is not None or args.dead_time is not None
+    if ipdt_plant:
+        refuse(
+            args, ("--vehicle", "--convention", "--speed"), "to an IPDT plant (--gain/--dead-time)"
+        )
+        refuse(
+            args,
+            ("--plot-states",),
+            "to an IPDT plant (--gain/--dead-time): it plots a vehicle's heave velocity, pitch "
+            "and pitch rate, which K e^(-ds)/s does not have",
+        )
+    if args.rule is None:
+        refuse(args, ("--gain-margin", "--phase-margin-deg"), "without --rule")
+        if args.observer is None or ipdt_plant:
+            refuse(
+                args,
+                ("--fit-method",),
+                "here: it fits the vehicle's IPDT model for --rule or --observer",
+            )
+    else:
+        refuse(
+            args,
+            ("--derivative-filter-time",),
+            "to a --rule design (the rules give an ideal derivative); give --kp/--kd instead",
+        )
+    if args.commands is not None:
+        refuse(args, ("--step",), "with --commands, which replaces the step")
+    if args.no_saturation:
+        refuse(args, ("--saturation-deg",), "with --no-saturation")
     for path in (args.csv, args.plot, args.plot_states):
         if path is not None:
             check_writable(path)
     for path in (args.plot, args.plot_states):
         if path is not None:
             figure_format(path)
-    plant, kind = plant_from_args(args)
-    gains, notes = gains_from_args(args)
     reference: Any = args.step if args.commands is None else parse_commands(args.commands)
     disturbance = None if args.disturbance is None else parse_disturbance(args.disturbance)
+    plant, kind = plant_from_args(args)
+    plant_delay = plant.dead_time if kind == "ipdt" else 0.0
+    if args.dt <= args.t_end:  # (else the simulator says so)
+        check_samples("the input delay / dt", plant_delay + args.extra_delay, args.dt)
+    gains, notes = gains_from_args(args)
     if args.saturation_deg is not None:
         saturation: float | None = math.radians(args.saturation_deg)
     elif kind == "linear":
@@ -120,12 +154,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
         fig = figure_step({"depth": result}, "auvdepth simulate")
         atomic_write(args.plot, lambda p: fig.savefig(p, dpi=130, format=figure_format(args.plot)))
-        if kind == "linear" and args.plot_states:
-            sfig = figure_states({"vehicle": result}, "auvdepth simulate: vehicle states")
-            atomic_write(
-                args.plot_states,
-                lambda p: sfig.savefig(p, dpi=130, format=figure_format(args.plot_states)),
-            )
+    if args.plot_states is not None:
+        from auvdepth.report.figures import figure_states
+
+        sfig = figure_states({"vehicle": result}, "auvdepth simulate: vehicle states")
+        atomic_write(
+            args.plot_states,
+            lambda p: sfig.savefig(p, dpi=130, format=figure_format(args.plot_states)),
+        )
     data = result.to_dict()
     data["notes"] = notes
     if observer_info is not None:
@@ -375,7 +411,8 @@ def register(sub: Any) -> None:
         "--plot-states",
         default=None,
         metavar="FILE",
-        help="write heave velocity, pitch and pitch rate (vehicle only)",
+        help="write a plot of heave velocity, pitch and pitch rate (.png, .svg or .pdf; "
+        "a vehicle only, with or without --plot)",
     )
     json_arg(p)
     p.set_defaults(handler=_cmd_simulate)

@@ -15,7 +15,9 @@ from auvdepth.cli.common import (
     convention_arg,
     emit,
     json_arg,
+    refuse,
     rule_args,
+    rule_gain_margin,
     speed_arg,
     vehicle_arg,
 )
@@ -44,10 +46,44 @@ def _saturation(text: str | None) -> float | None:
     return math.radians(v.STERN_PLANE_LIMIT.in_degrees().check("--saturation-deg", value))
 
 
+#: The flags of one design's verification, which --paper-designs does not take.
+_DESIGN_FLAGS = (
+    "--vehicle",
+    "--convention",
+    "--speed",
+    "--rule",
+    "--gain-margin",
+    "--phase-margin-deg",
+    "--fit-method",
+    "--closed-loop-time-constant",
+    "--no-actuator-in-fit",
+    "--t-end",
+    "--saturation-deg",
+    "--rate-limit-deg-s",
+    "--actuator-time-constant",
+    "--speeds",
+)
+
+
 def _cmd_verify(args: argparse.Namespace) -> int:
     from auvdepth.report.verify import write_verification
     from auvdepth.studies.verify import run_verification, verify_paper_designs
 
+    if args.out is None:
+        refuse(args, ("--force",), "without --out (it replaces an existing --out folder)")
+    if args.paper_designs:
+        refuse(
+            args,
+            ("--out", "--force"),
+            "with --paper-designs: its results are the Table II section of 'auvdepth "
+            "reproduce' (DIR/report.html), or --json",
+        )
+        refuse(
+            args,
+            _DESIGN_FLAGS,
+            "with --paper-designs, which verifies Table II's designs on kadam-tiwari and dsrv "
+            "(only --steps, --dt, --tolerance-percent, --strict, --json and --quiet apply)",
+        )
     check_out_folder(args.out, args.force)  # before the work, not after it
     start = time.perf_counter()
 
@@ -65,6 +101,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
             emit(dumps(paper.to_dict()))
         else:
             emit("\n".join(paper.summary()))
+        if args.strict and not all(r.verified for r in paper.results):
+            return 1
         return 0
     if args.rule is None:
         from auvdepth.errors import InputError
@@ -75,7 +113,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         args.rule,
         convention=args.convention,
         speed=args.speed,
-        gain_margin=args.gain_margin,
+        gain_margin=rule_gain_margin(args.rule, args.gain_margin),
         phase_margin=None
         if args.phase_margin_deg is None
         else math.radians(args.phase_margin_deg),
@@ -206,7 +244,9 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--force", action="store_true", help="replace an existing --out folder")
     p.add_argument(
-        "--strict", action="store_true", help="exit status 1 when the design is not verified"
+        "--strict",
+        action="store_true",
+        help="exit status 1 when the design (with --paper-designs: any of them) is not verified",
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     json_arg(p)

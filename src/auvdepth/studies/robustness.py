@@ -435,9 +435,12 @@ def _design(
     if rule is None:
         raise InputError("give a tuning rule or explicit gains")
     try:
+        from auvdepth.design.rules import get_rule
         from auvdepth.design.tuning import tune
     except ImportError:
         raise InputError("tuning rules are not available in this installation") from None
+    if gain_margin is None and "gain_margin" in get_rule(rule).parameters:
+        gain_margin = 2.0  # the default specification of the rules that take one
     res = tune(rule, fitted, gain_margin=gain_margin)
     notes = [
         f"design: rule {rule!r} on the nominal IPDT ({fit_method}) K = "
@@ -456,7 +459,7 @@ def robustness_study(
     seed: int = 0,
     model: Literal["linear", "ipdt"] = "linear",
     convention: str | None = None,
-    gain_margin: float | None = 2.0,
+    gain_margin: float | None = None,
     fit_method: str = "ramp-asymptote",
     gains: ControllerGains | None = None,
     t_end: float = 60.0,
@@ -498,7 +501,8 @@ def robustness_study(
     convention : str, optional
         Modelling convention (default: the vehicle's).
     gain_margin : float, optional
-        A_m [-] for rules that take it (Kadam & Tiwari eqs. (20)-(21)).
+        A_m [-] for the rules that take one (``'paper'``, Kadam & Tiwari eqs. (20)-(21),
+        and ``'gain-margin'``); default 2 for them. The other rules refuse it.
     fit_method : str
         IPDT identification method of the nominal design model.
     gains : ControllerGains, optional
