@@ -483,3 +483,34 @@ def test_a_vanishing_delay_is_analysed_as_no_delay(dead_time):
         assert tiny.gain_crossover_frequency == pytest.approx(
             none.gain_crossover_frequency, rel=1e-12
         )
+
+
+# ------------------------------------------------------------- a study's bounded memory
+
+
+def test_kept_trajectories_are_bounded_with_a_message(monkeypatch):
+    import auvdepth.studies.robustness as study
+
+    # room for three trajectories of 101 samples (depth + stern plane, twice, 8 B each)
+    monkeypatch.setattr(study, "KEPT_TRAJECTORY_BYTES", 3 * 101 * 32)
+    r = study.robustness_study(
+        "kadam-tiwari", "paper", samples=5, t_end=1.0, dt=0.01, margin_samples=0, keep=5
+    )
+    assert r.kept_depth.shape == r.kept_stern_plane.shape == (3, 101)
+    assert any("kept 3 of the 5 trajectories" in m for m in r.messages)
+    assert r.settings.keep == 3
+
+
+def test_the_factors_are_drawn_again_from_the_seed():
+    from auvdepth.studies.robustness import robustness_study
+
+    r = robustness_study(
+        "kadam-tiwari", "paper", samples=7, t_end=1.0, dt=0.1, margin_samples=0, seed=3
+    )
+    assert "parameters" not in vars(r)  # not held while the study ran
+    assert r.parameters.shape == (7, len(r.settings.uncertainty.parameter_names))
+    assert r.parameters is r.parameters  # drawn once, then kept
+    again = robustness_study(
+        "kadam-tiwari", "paper", samples=7, t_end=1.0, dt=0.1, margin_samples=0, seed=3
+    )
+    assert again.parameters.tobytes() == r.parameters.tobytes()

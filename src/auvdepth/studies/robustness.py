@@ -26,6 +26,7 @@ command-line entry: study, then the output folder).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -50,7 +51,7 @@ from auvdepth.models.vehicle import Vehicle, load_vehicle
 from auvdepth.simulation.batch import simulate_batch
 from auvdepth.simulation.linear import simulate
 from auvdepth.simulation.plants import PlantBatch
-from auvdepth.simulation.results import BatchMetrics, SimulationResult
+from auvdepth.simulation.results import METRIC_NAMES, BatchMetrics, SimulationResult
 from auvdepth.studies.scaleout import Progress, execute, resolve_progress
 from auvdepth.validation import (
     DELAY,
@@ -63,6 +64,7 @@ from auvdepth.validation import (
 )
 
 __all__ = [
+    "KEPT_TRAJECTORY_BYTES",
     "MAX_SAMPLES",
     "PERCENTILES",
     "ChunkResult",
@@ -72,8 +74,14 @@ __all__ = [
     "run_chunk",
 ]
 
-#: Largest number of variants of one study (memory: ~100 bytes per variant) [-].
+#: Largest number of variants of one study [-]. A study keeps about 75 bytes per variant
+#: (its step metrics; the perturbation factors are drawn again from the seed when asked
+#: for), besides a chunk's working memory and the kept trajectories.
 MAX_SAMPLES: int = 20_000_000
+#: Memory the kept trajectories may take [B] (256 MiB): depth and stern plane of each kept
+#: variant, 16 B per sample, held twice while a chunk hands them over. With longer runs
+#: fewer trajectories are kept (none beyond 8 million samples per run), with a message.
+KEPT_TRAJECTORY_BYTES: int = 256 * 2**20
 #: Percentiles of the summary [%].
 PERCENTILES: tuple[float, ...] = (1.0, 5.0, 25.0, 50.0, 75.0, 95.0, 99.0)
 
@@ -320,7 +328,8 @@ class RobustnessResult:
         Number of variants N.
     parameters : ndarray, shape (N, P)
         Perturbation factors of each variant [-] (columns: ``settings.uncertainty.
-        parameter_names``).
+        parameter_names``), drawn again from the seed on first use (the same numbers, bit
+        for bit: a study does not hold them while it runs).
     metrics : BatchMetrics
         Per-variant step metrics (NaN where undefined; diverged variants NaN).
     margins : dict of ndarray
@@ -329,7 +338,8 @@ class RobustnessResult:
     time : ndarray
         Sample times [s].
     kept_depth, kept_stern_plane : ndarray, shape (keep, K)
-        Depth [m] and stern-plane angle [rad] of variants 0 .. keep - 1.
+        Depth [m] and stern-plane angle [rad] of variants 0 .. keep - 1 (fewer than asked
+        when they would take more than :data:`KEPT_TRAJECTORY_BYTES`; see ``messages``).
     envelope_min, envelope_max : ndarray
         Pointwise depth range over all (not diverged) variants [m].
     nominal : SimulationResult
@@ -343,7 +353,6 @@ class RobustnessResult:
 
     settings: RobustnessSettings
     samples: int
-    parameters: FloatArray
     metrics: BatchMetrics
     margins: dict[str, FloatArray]
     time: FloatArray
@@ -355,6 +364,11 @@ class RobustnessResult:
     executor: str
     elapsed: float
     messages: tuple[str, ...] = field(default=())
+
+    @functools.cached_property
+    def parameters(self) -> FloatArray:
+        """Perturbation factors of every variant [-], shape (N, P) (see the class)."""
+        return self.settings.factors(0, self.samples)
 
     def fractions(self) -> dict[str, Any]:
         """Fractions of the variants that diverged, did not settle, saturated, or are
@@ -595,7 +609,7 @@ def robustness_study(
         rate_limit=rate_limit,
         actuator_time_constant=TIME_CONSTANT.allowing_zero().check("actuator_time_constant", tau),
         extra_delay=DELAY.check("extra_delay", extra_delay),
-        keep=min(int(keep), int(samples)),
+        keep=_kept(min(int(keep), int(samples)), t_end, dt, notes),
         margin_samples=min(int(margin_samples), int(samples)),
         backend=chosen,
         threads=_resolve_threads(threads, chosen),
@@ -615,7 +629,10 @@ def robustness_study(
     )
 
     K = nominal.time.size
-    metric_parts: dict[int, BatchMetrics] = {}
+    metric_arrays = {
+        name: np.empty(samples, dtype=bool if name == "diverged" else np.float64)
+        for name in METRIC_NAMES
+    }  # filled chunk by chunk: no list of parts to concatenate
     margins = {k: np.full(settings.margin_samples, np.nan) for k in _MARGIN_FIELDS}
     kept_depth = np.full((settings.keep, K), np.nan)
     kept_stern = np.full((settings.keep, K), np.nan)
@@ -627,7 +644,8 @@ def robustness_study(
 
     def on_chunk(c: ChunkResult) -> None:
         nonlocal done, failures
-        metric_parts[c.start] = c.metrics
+        for name in METRIC_NAMES:
+            metric_arrays[name][c.start : c.stop] = getattr(c.metrics, name)
         kept_depth[c.kept] = c.depth
         kept_stern[c.kept] = c.stern_plane
         np.fmin(env_min, c.envelope_min, out=env_min)
@@ -646,7 +664,7 @@ def robustness_study(
     task_settings = settings if dask is None else replace(settings, threads=1)
     calls = [(task_settings, a, b) for a, b in spans]  # one kernel thread per Dask worker
     executor = execute(run_chunk, calls, on_chunk, dask=dask, timeout=dask_timeout)
-    metrics = BatchMetrics.concatenate([metric_parts[a] for a in sorted(metric_parts)])
+    metrics = BatchMetrics(**metric_arrays)
     env_min[~np.isfinite(env_min)] = np.nan
     env_max[~np.isfinite(env_max)] = np.nan
     messages = list(notes)
@@ -657,7 +675,6 @@ def robustness_study(
     return RobustnessResult(
         settings=settings,
         samples=int(samples),
-        parameters=settings.factors(0, samples),
         metrics=metrics,
         margins=margins,
         time=nominal.time,
@@ -670,6 +687,20 @@ def robustness_study(
         elapsed=time.perf_counter() - t_start,
         messages=tuple(messages),
     )
+
+
+def _kept(keep: int, t_end: float, dt: float, notes: list[str]) -> int:
+    """The trajectories kept within :data:`KEPT_TRAJECTORY_BYTES` (a note when fewer)."""
+    per_run = 32.0 * (math.floor(t_end / dt + 1e-9) + 1)  # depth + stern plane, twice [B]
+    fits = int(KEPT_TRAJECTORY_BYTES // per_run)
+    if keep > fits:
+        notes.append(
+            f"kept {fits} of the {keep} trajectories asked for: {keep} of "
+            f"{shorten(per_run / 32.0)} samples would need {shorten(keep * per_run / 2**30)} GiB "
+            f"(the kept trajectories may take {KEPT_TRAJECTORY_BYTES // 2**20} MiB)"
+        )
+        return fits
+    return keep
 
 
 def _resolve_threads(threads: int | None, backend: str) -> int:
