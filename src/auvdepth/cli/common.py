@@ -85,7 +85,7 @@ class Number:
                 raise InputError(
                     f"{self.name} must be a number in {self.describe()}, got {shorten(text)}"
                 ) from None
-            return self.bounds.check(self.name, x)  # type: ignore[no-any-return]
+            return float(self.bounds.check(self.name, x))
         except InputError as exc:
             raise argparse.ArgumentTypeError(str(exc)) from None
 
@@ -114,7 +114,7 @@ def refuse(args: argparse.Namespace, flags: tuple[str, ...], why: str) -> None:
     """
     from auvdepth.errors import InputError
 
-    given = getattr(args, "given", frozenset())
+    given: frozenset[str] = getattr(args, "given", frozenset())
     for flag in flags:
         if flag in given:
             raise InputError(f"{flag} does not apply {why}")
