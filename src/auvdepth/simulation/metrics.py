@@ -35,6 +35,7 @@ __all__ = [
     "metrics_update",
     "nonlinear_metrics",
     "record_metrics",
+    "saturation_time",
     "step_metrics",
 ]
 
@@ -424,6 +425,43 @@ def step_metrics(
     )
 
 
+def saturation_time(
+    time: ArrayLike, command: ArrayLike, saturation: float, *, start_time: float | None = None
+) -> float:
+    """Time the controller commands the travel limit or more, |u_k| >= sat [s].
+
+    Parameters
+    ----------
+    time : array_like
+        Sample times t_k [s], increasing.
+    command : array_like
+        The controller output u_k [rad], held over [t_k, t_{k+1}).
+    saturation : float
+        Travel limit [rad] (``math.inf``: never reached).
+    start_time : float, optional
+        Count only the intervals with t_k >= ``start_time`` [s] (default: the whole record).
+
+    Returns
+    -------
+    float
+        The summed length of the held intervals at the limit [s] (the last sample, which
+        holds nothing, does not count).
+
+    Examples
+    --------
+    >>> saturation_time([0.0, 0.5, 1.0, 1.5], [0.3, 0.1, 0.2, 0.2], 0.2)
+    1.0
+    >>> saturation_time([0.0, 0.5, 1.0, 1.5], [0.3, 0.1, 0.2, 0.2], 0.2, start_time=0.5)
+    0.5
+    """
+    t = np.asarray(time, dtype=float).reshape(-1)
+    u = np.asarray(command, dtype=float).reshape(-1)
+    at = np.abs(u[:-1]) >= saturation
+    if start_time is not None:
+        at &= t[:-1] >= start_time
+    return float(np.sum(np.diff(t)[at]))
+
+
 def nonlinear_metrics(
     t: FloatArray,
     r: FloatArray,
@@ -442,7 +480,7 @@ def nonlinear_metrics(
     held = np.diff(t)
     in_sat = rate_limited = None
     if math.isfinite(saturation):
-        in_sat = float(np.sum(held[np.abs(u[:-1]) >= saturation]))
+        in_sat = saturation_time(t, u, saturation)
     if math.isfinite(rate_band):
         prev = np.concatenate([[0.0], a])[: u.size - 1]  # a_{k-1}, a_{-1} = 0
         wanted = np.clip(u[:-1], -saturation, saturation)
