@@ -164,6 +164,62 @@ def test_remus_is_refused_with_the_reason():
     assert "inner pitch loop" in message and "0.4342" in message and "\n" not in message
 
 
+def test_remus_cascade_departs_from_its_linearisation_by_its_quadratic_pitch_damping():
+    """Why REMUS 100's nonlinear run departs from the linear one by 13.5 % of a 1 m step and
+    only 1.8 % of a 20 m step (Prestero 2001 coefficients, the cascade of verify).
+
+    Not a trim or reference defect: without the net buoyancy (off in the verification, as in
+    Prestero's linearisation, Sec. 9.2.1) the level trim is the origin, where both runs start,
+    with a zero stern plane; the linear model is the Jacobian there (test_nonlinear); and the
+    departure relative to the step vanishes with the step like the step itself (doubling a
+    1 cm step doubles it, 1.8..2.3: quadratic terms, as for NPS AUV II above; an offset or a
+    wrong linearisation point would leave it finite). The term is the pitch damping
+    M_qq q|q| (Table B.2: -188 kg m^2): it exceeds the linear M_uq u0 q (-3.08 N m s) for
+    |q| > 3.08 / 188 rad/s = 0.94 deg/s, and a 1 m step pitches the vehicle at ~4-5 deg/s;
+    without it the departure falls below a quarter (1.7 %). The 20 m step is mostly a glide
+    at the 15 deg pitch-command limit (q = 0), so a similar absolute departure is a small
+    part of it. The nonlinear run itself settles."""
+    from dataclasses import replace as change
+
+    from auvdepth.design.cascade import design_cascade
+    from auvdepth.models.linear import build_linear_model
+    from auvdepth.models.nonlinear import build_nonlinear_model
+    from auvdepth.models.trim import find_trim
+    from auvdepth.models.vehicle import load_vehicle
+    from auvdepth.simulation.linear import simulate
+    from auvdepth.simulation.nonlinear import simulate_nonlinear
+    from auvdepth.studies.verify import run_cascade_verification
+
+    vehicle = load_vehicle("remus-100")
+    linear = build_linear_model(vehicle)
+    model = build_nonlinear_model(vehicle)
+    trim = find_trim(model)
+    assert (trim.heave_velocity, trim.pitch, trim.stern_plane) == (0.0, 0.0, 0.0)
+    assert model.rhs(0.0, 0.0, 0.0, 0.0) == (0.0, 0.0, 0.0, 0.0)  # rests at trim
+    design = design_cascade(
+        linear, pitch_limit=math.radians(15.0), travel_limit=vehicle.servo.travel_limit,
+        actuator_time_constant=vehicle.servo.time_constant,
+    )  # fmt: skip
+    res = run_cascade_verification(vehicle, design, steps=(0.01, 0.02, 1.0), t_end=60.0)
+    dev = {s.step: s.depth_deviation for s in res.steps}
+    assert 1.8 < dev[0.02] / dev[0.01] < 2.3
+    assert dev[0.01] < 0.05 * dev[1.0] and res.steps[0].agrees
+    one = res.steps[2]
+    assert one.nonlinear.depth[0] == one.linear.depth[0] == 0.0
+    assert abs(one.nonlinear.depth[-1] - one.linear.depth[-1]) < 1e-3  # no offset
+    assert dev[1.0] > 0.1 and not one.agrees  # 13.5 % when written
+    assert one.settled and "differs from the linear one by" in one.verdict
+    # the pitch damping M_qq q|q| is the departure
+    q_peak = float(np.max(np.abs(one.nonlinear.pitch_rate)))
+    assert q_peak * abs(model.pitch["q|q|"]) > 3.0 * abs(model.pitch["q"])
+    no_mqq = change(model, pitch={**model.pitch, "q|q|": 0.0})
+    settings = {"t_end": 60.0, "dt": 0.02, "reference": 1.0}
+    lin = simulate(linear, design.gains, **settings)
+    without = simulate_nonlinear(no_mqq, design.gains, **settings)
+    assert np.max(np.abs(lin.depth - one.linear.depth)) < 1e-12  # the same linear run
+    assert np.max(np.abs(without.depth - lin.depth)) < 0.25 * dev[1.0]
+
+
 @pytest.mark.parametrize("name", [p for p in list_presets() if p != "remus-100"])
 def test_each_presets_linear_model_is_its_nonlinear_models_linearisation(name):
     """The Jacobian of the nonlinear model at the level trim equals the linear model used
