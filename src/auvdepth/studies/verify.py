@@ -219,6 +219,8 @@ def _metric_text(s: StepVerification) -> str:
         + pair(lin.overshoot_percent, nl.overshoot_percent, " %")
         + ", peak pitch "
         + pair(deg(lin.peak_pitch), deg(nl.peak_pitch), " deg")
+        + ", peak stern plane "
+        + pair(deg(lin.peak_stern_plane), deg(nl.peak_stern_plane), " deg")
         + ", time in saturation "
         + pair(lin.time_in_saturation, nl.time_in_saturation, " s")
     )
