@@ -287,9 +287,13 @@ def test_robustness_command_takes_the_cascade_for_remus(capsys):
 @pytest.mark.parametrize("name", ["kadam-tiwari", "dsrv", "nps-auv-ii", "remus-100"])
 def test_cascade_verification_on_the_linear_and_the_nonlinear_vehicle(name):
     """verify --structure cascade: 1 m and 20 m steps on both models with the vehicle's servo.
-    Three presets verify (nonlinear within 2 % of linear, both settled); REMUS 100's
-    nonlinear model departs from its linearisation by more than 2 % of a 1 m step (13.5 %
-    when written) though both runs settle, so it is reported, not verified."""
+    Every preset verifies: stable, both runs settled, no limit cycle at the travel limit.
+    Three presets also agree (nonlinear within 2 % of linear); REMUS 100's nonlinear model
+    departs from its linearisation by more than 2 % of a 1 m step (13.5 % when written,
+    its quadratic pitch damping; see test_verify) though both runs settle: reported, and
+    not verified when the agreement is required."""
+    from dataclasses import replace
+
     from auvdepth.studies.verify import run_cascade_verification
 
     vehicle = load_vehicle(name)
@@ -299,9 +303,16 @@ def test_cascade_verification_on_the_linear_and_the_nonlinear_vehicle(name):
         actuator_time_constant=vehicle.servo.time_constant,
     )  # fmt: skip
     r = run_cascade_verification(vehicle, d)
-    assert all(s.settled for s in r.steps), [s.verdict for s in r.steps]
-    assert r.verified == (name != "remus-100"), r.summary()
-    assert r.to_dict()["structure"] == "cascade" and r.summary()[-1].endswith("VERIFIED")
+    assert all(s.settled and not s.limit_cycle for s in r.steps), [s.verdict for s in r.steps]
+    assert r.verified, r.summary()
+    assert all(s.agrees for s in r.steps) == (name != "remus-100"), r.summary()
+    strict = replace(r, steps=tuple(replace(s, require_agreement=True) for s in r.steps),
+                     require_agreement=True)  # fmt: skip
+    assert strict.verified == (name != "remus-100"), strict.summary()
+    d = r.to_dict()
+    assert d["structure"] == "cascade" and d["verified"] and d["stable"]
+    assert d["criteria"] and not d["require_agreement"]
+    assert r.summary()[-1] == "VERIFIED" and strict.summary()[-1].endswith("VERIFIED")
 
 
 def test_the_disturbance_observer_runs_with_a_cascade_and_removes_its_load_offset():

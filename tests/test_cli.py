@@ -377,23 +377,17 @@ def test_verify_cli(capsys, tmp_path):
 
 
 def test_verify_strict_and_refusals(capsys):
-    code, out, _ = run(
-        capsys,
-        "verify",
-        "--vehicle",
-        "dsrv",
-        "--rule",
-        "gain-margin",
-        "--gain-margin",
-        "2",
-        "--phase-margin-deg",
-        "60",
-        "--steps",
-        "20",
-        "--quiet",
-        "--strict",
-    )
-    assert code == 1 and "NOT VERIFIED" in out  # 2.9 % > 2 % of a 20 m step
+    argv = ["verify", "--vehicle", "dsrv", "--rule", "gain-margin", "--gain-margin", "2",
+            "--phase-margin-deg", "60", "--steps", "20", "--quiet", "--strict"]  # fmt: skip
+    # the agreement required: 3.2 % > 2 % of a 20 m step fails the design
+    code, out, _ = run(capsys, *argv, "--require-agreement")
+    assert code == 1 and out.rstrip().endswith("NOT VERIFIED") and "FAILS" in out
+    assert "differs from the linear one by 3.2" in out and "(required)" in out
+    # by default the departure is reported: the nonlinear run settles, no limit cycle
+    code, out, _ = run(capsys, *argv)
+    assert code == 0 and out.rstrip().endswith("\nVERIFIED"), out
+    assert "differs from the linear one by 3.2" in out and "reported, not required" in out
+    assert "passes: settled to 2 %, no limit cycle at the travel limit" in out
     code, _, err = run(capsys, "verify", "--vehicle", "remus-100", "--rule", "paper",
                        "--structure", "single", "--quiet")  # fmt: skip
     assert code == 2 and "inner pitch loop" in err and "Traceback" not in err

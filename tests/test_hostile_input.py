@@ -44,7 +44,7 @@ TEXT_FLAGS = {
     "--compare", "--compare-conventions", "--method", "--no-saturation", "--derivative-on",
     "--csv", "--plot", "--plot-states", "--out", "--force", "--quiet", "--no-actuator-in-fit",
     "--paper-designs", "--strict", "--model", "--backend", "--dask", "--no-progress",
-    "--no-browser", "--structure", "--inner-rule",
+    "--no-browser", "--structure", "--inner-rule", "--require-agreement",
 }  # fmt: skip
 #: Text flags with numbers inside: (command, flag) -> templates of the value ({} = number).
 TEMPLATES = {

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from auvdepth.models.paper import PRINTED_TABLE_II
 from auvdepth.models.vehicle import list_presets
 from auvdepth.report import verify as verify_report
 from auvdepth.report.verify import figure_verification, paper_designs_html, write_verification
+from auvdepth.simulation.metrics import saturation_time
 from auvdepth.studies import verify
 from auvdepth.studies.verify import run_verification, verify_paper_designs
 
@@ -81,7 +83,9 @@ def test_large_step_saturates_and_departs_from_the_linear_model(dsrv_amplitudes)
     and the nonlinear depth departs from the linear one by more than the 2 % tolerance
     (3.1 % here with DSRV.py's servo, the travel limit on the servo's state in both models;
     2.8 % when the limit clipped the command). It is less than the a^2 extrapolation from
-    1 m (400x), because the travel limit bounds the pitch angle."""
+    1 m (400x), because the travel limit bounds the pitch angle. The nonlinear run settles
+    without a limit cycle at the travel limit, so the design is verified with the departure
+    reported; required (require_agreement), the departure fails it."""
     small, large = dsrv_amplitudes.steps[2], dsrv_amplitudes.steps[3]
     assert large.linear_metrics.time_in_saturation > 1.0
     assert large.nonlinear_metrics.time_in_saturation > 1.0
@@ -92,7 +96,36 @@ def test_large_step_saturates_and_departs_from_the_linear_model(dsrv_amplitudes)
     # without the travel limit the linear model would overshoot by 24 % (as for 1 m)
     assert large.unlimited_deviation > 0.5
     assert "differs from the linear one by 3.15" in large.verdict
-    assert not dsrv_amplitudes.verified
+    assert "reported, not required" in large.verdict
+    assert not large.limit_cycle and large.final_saturation_time == 0.0 and large.passes
+    assert dsrv_amplitudes.verified and not dsrv_amplitudes.require_agreement
+    strict = replace(large, require_agreement=True)
+    assert not strict.passes and strict.verdict.startswith("20 m step at u0 = 4.11 m/s: FAILS")
+    assert "tolerance: required)" in strict.verdict
+    assert replace(small, require_agreement=True).passes  # 1 m agrees
+    strict_result = replace(
+        dsrv_amplitudes,
+        steps=tuple(replace(s, require_agreement=True) for s in dsrv_amplitudes.steps),
+        require_agreement=True,
+    )
+    assert not strict_result.verified and "(required)" in strict_result.summary()[-2]
+    assert strict_result.to_dict()["require_agreement"] is True
+
+
+def test_a_limit_cycle_at_the_travel_limit_fails_a_settled_step(dsrv_amplitudes):
+    """The third criterion on its own: a step whose depth settles but whose stern-plane
+    command is still at the travel limit in the last quarter of the record does not pass,
+    and its verdict says why."""
+    small = dsrv_amplitudes.steps[2]
+    cycling = replace(small, final_saturation_time=1.5)
+    assert small.passes and cycling.settled and cycling.limit_cycle and not cycling.passes
+    assert "at its travel limit for 1.5 s of the last quarter" in cycling.verdict
+    assert cycling.to_dict()["limit_cycle"] is True and cycling.to_dict()["passes"] is False
+    # measured on the record with the time-in-saturation measure, from 3/4 of t_end on
+    run = small.nonlinear
+    assert saturation_time(run.time, run.stern_plane_command, small.saturation) == pytest.approx(
+        small.nonlinear_metrics.time_in_saturation, abs=1e-12
+    )
 
 
 # ---------------------------------------------------------------- paper's designs
@@ -134,13 +167,15 @@ def test_table_ii_designs_verified_on_the_paper_vehicle(paper_designs):
 def test_table_ii_designs_on_the_dsrv_with_its_actuator_lag(paper_designs):
     """The same gains on the DSRV preset (nondimensional, DSRV.py's 1 s lag): Am = 1 is
     unstable once the lag is in the loop (GM < 1) and ends in a saturated limit cycle;
-    Am = 2 and 3 are stable, agree at 1 m and depart by 2-3 % at 20 m."""
+    Am = 2 and 3 are stable, agree at 1 m and depart by 2-3 % at 20 m, where the
+    nonlinear run still settles without a limit cycle: verified, the departure reported."""
     res = {r.specification["gain_margin"]: r for r in paper_designs.results[3:]}
     assert [r.vehicle.name for r in res.values()] == ["dsrv"] * 3
     am1 = res[1.0]
     assert am1.margins["linear_model"].stable  # without the lag the loop is stable
     assert not am1.stable and am1.margins["linear_model_with_actuator"].gain_margin < 1.0
     assert not am1.verified and not any(s.settled for s in am1.steps)
+    assert all(s.limit_cycle and s.final_saturation_time > 10.0 for s in am1.steps)
     assert am1.steps[0].t_end == 240.0  # the default record was doubled twice
     for am in (2.0, 3.0):
         small, large = res[am].steps
@@ -148,6 +183,7 @@ def test_table_ii_designs_on_the_dsrv_with_its_actuator_lag(paper_designs):
         # DSRV.py's servo (limit on its state): 3.15 % and 2.70 %, 5.8 s and 4.6 s at the limit
         assert 0.025 < large.depth_deviation < 0.035
         assert large.nonlinear_metrics.time_in_saturation > 4.0
+        assert not large.agrees and not large.limit_cycle and res[am].verified
     html = paper_designs_html(paper_designs)
     assert html.count("<tr") == 1 + 12 and 'class="bad"' in html
     _no_nan(json.dumps(paper_designs.to_dict(), allow_nan=False))
@@ -178,7 +214,7 @@ def test_remus_cascade_departs_from_its_linearisation_by_its_quadratic_pitch_dam
     |q| > 3.08 / 188 rad/s = 0.94 deg/s, and a 1 m step pitches the vehicle at ~4-5 deg/s;
     without it the departure falls below a quarter (1.7 %). The 20 m step is mostly a glide
     at the 15 deg pitch-command limit (q = 0), so a similar absolute departure is a small
-    part of it. The nonlinear run itself settles."""
+    part of it. The nonlinear run itself settles: verified, with the departure reported."""
     from dataclasses import replace as change
 
     from auvdepth.design.cascade import design_cascade
@@ -208,7 +244,8 @@ def test_remus_cascade_departs_from_its_linearisation_by_its_quadratic_pitch_dam
     assert one.nonlinear.depth[0] == one.linear.depth[0] == 0.0
     assert abs(one.nonlinear.depth[-1] - one.linear.depth[-1]) < 1e-3  # no offset
     assert dev[1.0] > 0.1 and not one.agrees  # 13.5 % when written
-    assert one.settled and "differs from the linear one by" in one.verdict
+    assert one.settled and not one.limit_cycle and one.passes and res.verified
+    assert "differs from the linear one by" in one.verdict and "not required" in one.verdict
     # the pitch damping M_qq q|q| is the departure
     q_peak = float(np.max(np.abs(one.nonlinear.pitch_rate)))
     assert q_peak * abs(model.pitch["q|q|"]) > 3.0 * abs(model.pitch["q"])

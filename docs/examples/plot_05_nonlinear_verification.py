@@ -7,8 +7,12 @@ approximation. :func:`~auvdepth.studies.verify.run_verification` carries it back
 margins on the full linear model with the actuator, then the same sampled controller and
 servo on the linear and on the nonlinear vehicle (full kinematics, the
 :math:`\\sin\\theta` restoring moment, the travel limit on the servo's state), for a small and a
-large depth change. The verdict: the nonlinear depth stays within 2 % of the step (the
-settling band) of the linear one.
+large depth change. The verdict is about the nonlinear vehicle: the loop is stable (the
+margins on the full linear model, the nonlinear model's Jacobian at trim) and every step
+settles to 2 % with no sustained limit cycle at the travel limit. Beside it, the largest
+departure of the nonlinear depth from the linear one is reported against 2 % of the step (the
+settling band): within it the linear model predicts the manoeuvre. ``require_agreement=True``
+makes that a criterion too.
 """
 
 import math
@@ -36,7 +40,19 @@ for line in result.summary():
 # The 1 m step stays linear. The 20 m step drives the stern plane to its limit and pitches
 # the vehicle by about 30 deg, where :math:`\sin\theta` and the full kinematics
 # :math:`\dot z = -u_0\sin\theta + w\cos\theta` part from their linearisations: the
-# nonlinear depth leaves the 2 % band, so the design is *not verified* for that manoeuvre.
+# nonlinear depth leaves the 2 % band around the linear one, so the linear model does not
+# predict that manoeuvre. The vehicle itself still settles without a limit cycle, so the
+# design is verified, with the departure reported; required, it fails the design.
+
+strict = run_verification(
+    "dsrv",
+    "gain-margin",
+    gain_margin=2.0,
+    phase_margin=math.radians(60.0),
+    steps=(20.0,),
+    require_agreement=True,
+)
+print(strict.summary()[-1])
 
 fig_small = figure_verification(result.steps[0])
 fig_large = figure_verification(result.steps[1])
@@ -57,7 +73,8 @@ for step in result.steps:
 # Kadam & Tiwari simulate their designs on the IPDT model only. Here they run on the paper's
 # vehicle (its printed equations) and on the DSRV with the consistent convention and the lag.
 # On the paper's own equations the nonlinear vehicle follows the linear model closely; on the
-# DSRV the Am = 1 design does not settle, and the 20 m steps leave the 2 % band.
+# DSRV the Am = 1 design does not settle and ends in a limit cycle at the travel limit, and
+# the 20 m steps of Am = 2 and 3 settle but leave the 2 % band around the linear model.
 
 paper = verify_paper_designs()
 
@@ -71,5 +88,6 @@ for row in paper.rows():
         f"{row['vehicle']:12s} Am = {row['gain_margin_requested']:g}, {row['step']:4.0f} m: "
         f"settling {seconds(row['settling_time_nonlinear'])}, "
         f"overshoot {row['overshoot_percent_nonlinear']:.1f} %, "
-        f"deviation {100 * row['depth_deviation']:.2f} %, agrees: {row['agrees']}"
+        f"deviation {100 * row['depth_deviation']:.2f} %, agrees: {row['agrees']}, "
+        f"passes: {row['passes']}"
     )

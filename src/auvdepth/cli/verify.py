@@ -84,7 +84,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
             args,
             _DESIGN_FLAGS,
             "with --paper-designs, which verifies Table II's designs on kadam-tiwari and dsrv "
-            "(only --steps, --dt, --tolerance-percent, --strict, --json and --quiet apply)",
+            "(only --steps, --dt, --tolerance-percent, --require-agreement, --strict, --json "
+            "and --quiet apply)",
         )
     check_out_folder(args.out, args.force)  # before the work, not after it
     start = time.perf_counter()
@@ -97,7 +98,11 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     tolerance = args.tolerance_percent / 100.0
     if args.paper_designs:
         paper = verify_paper_designs(
-            steps=tuple(args.steps), dt=args.dt, tolerance=tolerance, progress=say
+            steps=tuple(args.steps),
+            dt=args.dt,
+            tolerance=tolerance,
+            require_agreement=args.require_agreement,
+            progress=say,
         )
         if args.json:
             emit(dumps(paper.to_dict()))
@@ -132,6 +137,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         if args.actuator_time_constant is None
         else args.actuator_time_constant,
         tolerance=tolerance,
+        require_agreement=args.require_agreement,
         speeds=args.speeds,
         progress=say,
     )
@@ -189,6 +195,7 @@ def _verify_cascade(args: argparse.Namespace, tolerance: float, say: Any) -> int
             else args.actuator_time_constant,
         ),
         tolerance=tolerance,
+        require_agreement=args.require_agreement,
         convention=args.convention,
         speed=args.speed,
         progress=say,
@@ -204,9 +211,15 @@ def register(sub: Any) -> None:
         help=COMMANDS["verify"],
         description="The pipeline model -> IPDT fit -> tuning -> exact-delay margins on the "
         "full linear model -> linear and nonlinear simulation of a small and a large depth "
-        "change, with metrics side by side (settling time, overshoot, peak pitch, time in "
-        "saturation) and a verdict: the nonlinear depth stays within --tolerance-percent of "
-        "the step from the linear one. Open-loop unstable vehicles (remus-100) are refused: "
+        "change, with metrics side by side (settling time, overshoot, peak pitch, peak stern "
+        "plane, time in saturation) and a verdict on the nonlinear vehicle: verified when the "
+        "loop is stable (exact-delay margins on the full linear model, the nonlinear "
+        "model's Jacobian at trim) and every step settles to 2 % within 3/4 of its record "
+        "with no sustained limit cycle at the travel limit (the stern-plane command off the "
+        "limit over the last quarter). The nonlinear depth's departure from the linear one "
+        "is reported against --tolerance-percent of the step (a departure says the linear "
+        "model does not predict that manoeuvre); --require-agreement makes it a criterion "
+        "too. Open-loop unstable vehicles (remus-100) get the cascade (--structure auto): "
         "an IPDT design needs an inner pitch loop first. Exit status: 0 verified (with "
         "--paper-designs: every design), 1 not verified (the table says why), 2 bad input "
         "(one line on stderr), 3 unexpected error.",
@@ -274,8 +287,16 @@ def register(sub: Any) -> None:
         type=Number(v.TOLERANCE.scaled(100.0, "%"), "tolerance"),
         default=2.0,
         metavar="PCT",
-        help="verdict: largest nonlinear-vs-linear depth difference, in percent of "
-        "the step (default 2, the settling band)",
+        help="agreement tolerance: the largest nonlinear-vs-linear depth difference, in "
+        "percent of the step, reported beside the verdict (required with "
+        "--require-agreement; default 2, the settling band)",
+    )
+    p.add_argument(
+        "--require-agreement",
+        action="store_true",
+        help="also require the nonlinear depth within --tolerance-percent of the step from "
+        "the linear one, i.e. that the linear design model predicts each manoeuvre (default: "
+        "reported, not required)",
     )
     p.add_argument(
         "--speeds",

@@ -813,8 +813,11 @@ def _report_html(study: Any, figures: Mapping[str, tuple[Path, str]], version: s
                     "Table II's gains on the nonlinear depth-plane model (full kinematics, "
                     "hydrostatic moment, stern-plane limit and lag of the vehicle file) "
                     "beside the linear model, for a small and a large depth change. A "
-                    "design is verified when it is stable on the full model and the "
-                    "nonlinear depth stays within the tolerance of the linear one."
+                    "design is verified when it is stable on the full model and, on the "
+                    "nonlinear vehicle, every step settles to 2 % with no sustained limit "
+                    "cycle at the travel limit; the departure of the nonlinear depth from "
+                    "the linear one is reported beside it (the linear model predicts the "
+                    "manoeuvre where it is within the tolerance)."
                 )
                 + bullet_list(_verification_lines(study.nonlinear))
                 + paper_designs_html(study.nonlinear),

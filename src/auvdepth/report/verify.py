@@ -210,7 +210,7 @@ def _metrics_rows(steps: Sequence[StepVerification]) -> tuple[list[list[Any]], l
                     "-" if dev is None else f"{100 * dev:.3g} %",
                 ]
             )
-            verdict = "good" if s.agrees and s.settled else "bad"
+            verdict = "good" if s.passes else "bad"
             classes.append(verdict if label == "nonlinear" else "")
     return rows, classes
 
@@ -270,9 +270,12 @@ def _html(
             paragraphs(
                 "Both runs use the same sampled controller and actuator (travel limit "
                 f"{limit}, lag {result.actuator_time_constant:g} s); max |Δz| / step is the "
-                "largest depth difference to the nonlinear run, relative to the step, with "
-                f"tolerance {100 * result.tolerance:g} %. Time in saturation counts the "
-                "samples whose command reaches the travel limit."
+                "largest depth difference to the nonlinear run, relative to the step, "
+                f"against the agreement tolerance {100 * result.tolerance:g} % ("
+                + ("required" if result.require_agreement else "reported, not required")
+                + "). A nonlinear row is marked good when the step passes: settled to 2 % "
+                "and no sustained limit cycle at the travel limit. Time in saturation counts "
+                "the samples whose command reaches the travel limit."
             )
             + html_table(headers, rows, classes, digits=4),
         )
@@ -337,7 +340,8 @@ def paper_designs_html(paper: PaperDesignVerification) -> str:
     -------
     str
         A ``<table>`` element: gains, margins on the full linear model with the actuator lag,
-        the linear / nonlinear metrics and the verdict of each row.
+        the linear / nonlinear metrics, the agreement with the linear model and the verdict
+        of each row.
     """
     headers = [
         "vehicle (convention)",
@@ -352,6 +356,7 @@ def paper_designs_html(paper: PaperDesignVerification) -> str:
         "peak pitch lin / nl [deg]",
         "time in sat. lin / nl [s]",
         "max |z_nl - z_lin| / step",
+        "linear model",
         "verdict",
     ]
     rows, classes = [], []
@@ -374,8 +379,9 @@ def paper_designs_html(paper: PaperDesignVerification) -> str:
                 format_pair(r["time_in_saturation_linear"], r["time_in_saturation_nonlinear"]),
                 r["depth_deviation"],
                 "agrees" if r["agrees"] else "differs",
+                "passes" if r["passes"] and r["stable_linear_model"] else "fails",
             ]
         )
-        good = r["agrees"] and r["settled"] and r["stable_linear_model"]
+        good = r["passes"] and r["stable_linear_model"]
         classes.append("good" if good else "bad")
     return html_table(headers, rows, classes, digits=4)

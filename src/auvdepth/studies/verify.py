@@ -18,12 +18,17 @@ then checks the design where the paper does not:
    limits; their metrics side by side and a verdict;
 6. optionally the same at other speeds (off-design).
 
-The verdict measure is the largest depth difference relative to the step,
-max_k |z_nl(t_k) - z_lin(t_k)| / step, against a tolerance (default 2 %, the settling
-band: within it, the linear run's 2 % settling time carries over to the vehicle). Both runs
-have the same actuator, so the difference is the vehicle's own nonlinearity (full
-kinematics, sin(theta) restoring moment, drag); what the actuator limits do is shown by
-the difference to the unlimited linear run.
+The verdict (:data:`CRITERIA`) is about the nonlinear vehicle's own behaviour: the loop is
+stable (exact-delay margins on the full linear model, which is the nonlinear model's
+Jacobian at trim, so they hold for the vehicle near trim), and for every step the runs
+settle to 2 % within three quarters of the record and the nonlinear run has no sustained
+limit cycle at the travel limit (its stern-plane command does not reach the limit in the
+last quarter). Beside it, the departure of the nonlinear from the linear model is
+reported, max_k |z_nl(t_k) - z_lin(t_k)| / step, against a tolerance (default 2 %, the
+settling band: within it, the linear model predicts the manoeuvre); ``require_agreement``
+makes it a criterion too. Both runs have the same actuator, so the difference is the
+vehicle's own nonlinearity (full kinematics, sin(theta) restoring moment, quadratic drag);
+what the actuator limits do is shown by the difference to the unlimited linear run.
 
 :func:`verify_paper_designs` verifies Kadam & Tiwari's Table II designs on the paper's
 vehicle and on the DSRV preset. The results are frozen dataclasses (:class:`StepVerification`,
@@ -47,7 +52,7 @@ from auvdepth.analysis.frequency import Margins, stability_margins
 from auvdepth.analysis.model import ModelAnalysis, analyse_model
 from auvdepth.design.tuning import RULES, TuningResult, rule_names, tune
 from auvdepth.errors import InputError, ModelError
-from auvdepth.models.controller import ControllerGains
+from auvdepth.models.controller import CascadeGains, ControllerGains
 from auvdepth.models.ipdt import IDENTIFICATION_METHODS, IPDTFit, identify
 from auvdepth.models.linear import LinearModel
 from auvdepth.models.nonlinear import NonlinearModel, build_nonlinear_model
@@ -56,7 +61,7 @@ from auvdepth.models.trim import find_trim, jacobian_at_trim
 from auvdepth.models.vehicle import Vehicle, load_vehicle
 from auvdepth.simulation.inputs import LoopSettings
 from auvdepth.simulation.linear import simulate
-from auvdepth.simulation.metrics import NonlinearMetrics, manoeuvre_metrics
+from auvdepth.simulation.metrics import NonlinearMetrics, manoeuvre_metrics, saturation_time
 from auvdepth.simulation.nonlinear import simulate_nonlinear
 from auvdepth.simulation.results import NonlinearResult, SimulationResult
 from auvdepth.textformat import json_degrees, json_safe
@@ -70,6 +75,7 @@ from auvdepth.validation import (
 )
 
 __all__ = [
+    "CRITERIA",
     "DEFAULT_STEPS",
     "DEFAULT_TOLERANCE",
     "NOT_SETTLED",
@@ -79,6 +85,7 @@ __all__ = [
     "PaperDesignVerification",
     "StepVerification",
     "VerificationResult",
+    "criteria_text",
     "format_pair",
     "pitch_angle",
     "run_cascade_verification",
@@ -91,6 +98,15 @@ __all__ = [
 DEFAULT_STEPS: tuple[float, ...] = (1.0, 20.0)
 #: Largest depth difference nonlinear vs linear, relative to the step, that agrees [-].
 DEFAULT_TOLERANCE: float = 0.02
+#: What a verified design meets (:attr:`StepVerification.passes` per step), in words.
+CRITERIA: tuple[str, ...] = (
+    "stable: the exact-delay margins of the loop on the full linear model (the nonlinear "
+    "model's Jacobian at trim)",
+    "every step settles: the depth stays within 2 % of the step from three quarters of the "
+    "record on, in the nonlinear and the linear run",
+    "no sustained limit cycle at the travel limit: the nonlinear run's stern-plane command "
+    "does not reach the limit in the last quarter of the record",
+)
 #: (vehicle, convention) pairs of :func:`verify_paper_designs`.
 PAPER_DESIGN_CASES: tuple[tuple[str, str], ...] = (
     ("kadam-tiwari", "paper"),
@@ -226,6 +242,36 @@ def _metric_text(s: StepVerification) -> str:
     )
 
 
+def criteria_text(tolerance: float, require_agreement: bool = False) -> str:
+    """The verdict's criteria in one line (:data:`CRITERIA`), as the summaries print it.
+
+    Parameters
+    ----------
+    tolerance : float
+        The agreement tolerance on max |z_nl - z_lin| / step [-].
+    require_agreement : bool
+        Whether the agreement is a criterion too.
+
+    Examples
+    --------
+    >>> criteria_text(0.02).split(" against ")[1]
+    '2 % of the step, not required'
+    >>> criteria_text(0.05, require_agreement=True).split("; ")[1]
+    'and the nonlinear depth within 5 % of the step from the linear one (required)'
+    """
+    tol = f"{100 * tolerance:g} %"
+    agreement = (
+        f"and the nonlinear depth within {tol} of the step from the linear one (required)"
+        if require_agreement
+        else f"the nonlinear depth's departure from the linear one is reported against {tol} "
+        "of the step, not required"
+    )
+    return (
+        "verified means: stable, and on the nonlinear vehicle every step settles to 2 % "
+        f"with no sustained limit cycle at the travel limit; {agreement}"
+    )
+
+
 # ------------------------------------------------------------------------------ checks
 
 
@@ -316,10 +362,17 @@ def _jacobian_error(model: NonlinearModel, analysis: ModelAnalysis) -> float | N
 
 
 def _default_t_end(
-    gain: float, dead_time: float, gains: ControllerGains, step: float, sat: float, speed: float
+    gain: float,
+    dead_time: float,
+    loop_gains: ControllerGains | CascadeGains,
+    step: float,
+    sat: float,
+    speed: float,
 ) -> float:
     """A run long enough to settle: twice the dead time, the closed-loop settling estimate
-    4 (1 + K kd)/(K kp) of PD on K/s, and the saturated travel step / min(K sat, u0)."""
+    4 (1 + K kd)/(K kp) of PD on K/s (a cascade's outer loop), and the saturated travel
+    step / min(K sat, u0)."""
+    gains = loop_gains.outer if isinstance(loop_gains, CascadeGains) else loop_gains
     settle = 4.0 * (1.0 + gain * max(gains.kd, 0.0)) / (gain * gains.kp) if gains.kp > 0 else 300.0
     rate = min(gain * sat, speed) if math.isfinite(sat) else speed
     return max(_MIN_T_END, 2.0 * (dead_time + settle + step / rate))
@@ -358,8 +411,14 @@ class StepVerification:
         max |delta_nl - delta_lin| [rad].
     pitch_deviation : float
         max |theta_nl - theta_lin| [rad].
+    final_saturation_time : float or None
+        Time the nonlinear run's stern-plane command is at the travel limit in the last
+        quarter of the record [s] (:func:`auvdepth.simulation.metrics.saturation_time`);
+        None without a limit.
     messages : tuple of str
         Messages of the runs.
+    require_agreement : bool
+        Whether :attr:`passes` requires :attr:`agrees` as well.
     """
 
     step: float
@@ -377,7 +436,9 @@ class StepVerification:
     unlimited_deviation: float
     stern_plane_deviation: float
     pitch_deviation: float
+    final_saturation_time: float | None
     messages: tuple[str, ...] = ()
+    require_agreement: bool = False
 
     @property
     def agrees(self) -> bool:
@@ -398,24 +459,61 @@ class StepVerification:
         )
 
     @property
+    def limit_cycle(self) -> bool:
+        """The nonlinear run's stern-plane command still reaches the travel limit in the last
+        quarter of the record: a sustained limit cycle (or a hold) at the limit."""
+        return bool(self.final_saturation_time)
+
+    @property
+    def passes(self) -> bool:
+        """The step's criteria (:data:`CRITERIA`): neither run diverged, both settle
+        (:attr:`settled`), no sustained limit cycle at the travel limit
+        (:attr:`limit_cycle`); and :attr:`agrees` when ``require_agreement``."""
+        return (
+            not self.linear.diverged
+            and not self.nonlinear.diverged
+            and self.settled
+            and not self.limit_cycle
+            and (self.agrees or not self.require_agreement)
+        )
+
+    @property
     def verdict(self) -> str:
-        """One line: agreement, the measure and the tolerance."""
+        """One line: the criteria on the nonlinear vehicle, then the agreement with the
+        linear model against the tolerance."""
         tol = f"{100 * self.tolerance:g} %"
         head = f"{self.step:g} m step at u0 = {self.speed:g} m/s"
         if self.nonlinear.diverged or self.linear.diverged:
             which = "nonlinear" if self.nonlinear.diverged else "linear"
-            return f"{head}: the {which} run diverged (see messages)"
+            return f"{head}: FAILS: the {which} run diverged (see messages)"
+        found = [
+            "settled to 2 %"
+            if self.settled
+            else f"not settled to 2 % within 3/4 of the {self.t_end:g} s record"
+        ]
+        if self.limit_cycle:
+            found.append(
+                f"the stern-plane command is at its travel limit for "
+                f"{self.final_saturation_time:.3g} s of the last quarter of the record (a "
+                "sustained limit cycle)"
+            )
+        elif self.saturation is not None:
+            found.append("no limit cycle at the travel limit")
         dev = f"{100 * self.depth_deviation:.3g} %"
         if self.agrees:
-            text = f"{head}: nonlinear depth within {dev} of the linear one (tolerance {tol})"
+            agreement = f"nonlinear depth within {dev} of the linear one (tolerance {tol})"
         else:
-            text = (
-                f"{head}: nonlinear depth differs from the linear one by {dev} of the step "
-                f"(more than the {tol} tolerance)"
+            why = (
+                "required"
+                if self.require_agreement
+                else "the linear model does not predict this manoeuvre; reported, not required"
             )
-        if not self.settled:
-            text += f"; not settled to 2 % within 3/4 of the {self.t_end:g} s record"
-        return text
+            agreement = (
+                f"nonlinear depth differs from the linear one by {dev} of the step (more "
+                f"than the {tol} tolerance: {why})"
+            )
+        status = "passes" if self.passes else "FAILS"
+        return f"{head}: {status}: {', '.join(found)}; {agreement}"
 
     def to_dict(self, include_series: bool = False) -> dict[str, Any]:
         """JSON-ready (no NaN/Inf); the time series only if asked for."""
@@ -425,8 +523,12 @@ class StepVerification:
             "t_end": self.t_end,
             "tolerance": self.tolerance,
             "saturation_deg": None if self.saturation is None else json_degrees(self.saturation),
+            "passes": self.passes,
             "agrees": self.agrees,
+            "require_agreement": self.require_agreement,
             "settled": self.settled,
+            "limit_cycle": self.limit_cycle,
+            "final_saturation_time": self.final_saturation_time,
             "verdict": self.verdict,
             "depth_deviation": self.depth_deviation,
             "unlimited_deviation": self.unlimited_deviation,
@@ -501,8 +603,8 @@ class OffDesignCheck:
 
     @property
     def verified(self) -> bool:
-        """Stable loop and every step agrees and settles."""
-        return self.margins.stable and all(s.agrees and s.settled for s in self.steps)
+        """Stable loop and every step passes (:attr:`StepVerification.passes`)."""
+        return self.margins.stable and all(s.passes for s in self.steps)
 
     def to_dict(self, include_series: bool = False) -> dict[str, Any]:
         """JSON-ready dictionary."""
@@ -563,6 +665,8 @@ class VerificationResult:
     off_design : tuple of OffDesignCheck
     notes : tuple of str
         What the pipeline did and found (fit, phase character, rule warnings).
+    require_agreement : bool
+        Whether the steps' verdicts require the agreement with the linear model too.
     """
 
     vehicle: Vehicle
@@ -584,6 +688,7 @@ class VerificationResult:
     steps: tuple[StepVerification, ...]
     off_design: tuple[OffDesignCheck, ...] = ()
     notes: tuple[str, ...] = field(default=())
+    require_agreement: bool = False
 
     @property
     def gains(self) -> ControllerGains:
@@ -597,8 +702,9 @@ class VerificationResult:
 
     @property
     def verified(self) -> bool:
-        """Stable, and at the design speed every step agrees and settles."""
-        return self.stable and all(s.agrees and s.settled for s in self.steps)
+        """Stable, and at the design speed every step passes
+        (:attr:`StepVerification.passes`, :data:`CRITERIA`)."""
+        return self.stable and all(s.passes for s in self.steps)
 
     def summary(self) -> list[str]:
         """The closing note: design, margins, one line per step with its metrics."""
@@ -627,6 +733,7 @@ class VerificationResult:
                 f"{_num(c.margins.phase_margin_deg)} deg, "
                 f"{'verified' if c.verified else 'NOT verified'}"
             )
+        lines.append(criteria_text(self.tolerance, self.require_agreement))
         lines.append("VERIFIED" if self.verified else "NOT VERIFIED")
         return lines
 
@@ -654,7 +761,9 @@ class VerificationResult:
                 "actuator_time_constant": self.actuator_time_constant,
                 "dt": self.dt,
                 "tolerance": self.tolerance,
-                "verdict_measure": "max |z_nonlinear - z_linear| / step, same actuator",
+                "criteria": list(CRITERIA),
+                "require_agreement": self.require_agreement,
+                "deviation_measure": "max |z_nonlinear - z_linear| / step, same actuator",
                 "jacobian_error": self.jacobian_error,
                 "stable": self.stable,
                 "verified": self.verified,
@@ -714,8 +823,10 @@ class PaperDesignVerification:
                             "steady_state_error_nonlinear": nl.steady_state_error,
                             "depth_deviation": s.depth_deviation,
                             "unlimited_deviation": s.unlimited_deviation,
+                            "passes": s.passes,
                             "agrees": s.agrees,
                             "settled": s.settled,
+                            "limit_cycle": s.limit_cycle,
                             "diverged": s.nonlinear.diverged,
                         }
                     )
@@ -723,8 +834,14 @@ class PaperDesignVerification:
         return out
 
     def summary(self) -> list[str]:
-        """The closing note: every result's :meth:`VerificationResult.summary`."""
-        return [line for res in self.results for line in res.summary()]
+        """The closing note: every result's :meth:`VerificationResult.summary`, their common
+        criteria line (:func:`criteria_text`) once, at the end."""
+        lines, criteria = [], []
+        for res in self.results:
+            *body, said, verdict = res.summary()  # ..., the criteria, VERIFIED or not
+            lines += [*body, verdict]
+            criteria = [said]
+        return lines + criteria
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: the rows and every verification (without series)."""
@@ -742,9 +859,10 @@ class PaperDesignVerification:
 class _Loop:
     """The settings shared by every run of one verification."""
 
-    gains: ControllerGains
+    gains: ControllerGains | CascadeGains
     settings: LoopSettings  # the vehicle's servo filled in
     tolerance: float
+    require_agreement: bool = False
 
     @property
     def saturation(self) -> float:
@@ -784,10 +902,16 @@ def _verify_step(
         unlimited_deviation=float(np.max(np.abs(nl.depth[:m] - unlimited.depth[:m]))) / step,
         stern_plane_deviation=float(np.max(np.abs(nl.stern_plane[:n] - lin.stern_plane[:n]))),
         pitch_deviation=float(np.max(np.abs(nl.pitch[:n] - pitch_angle(lin)[:n]))),
+        final_saturation_time=None
+        if limit is None
+        else saturation_time(
+            nl.time, nl.stern_plane_command, limit, start_time=nl.time[0] + 0.75 * t_end
+        ),
         messages=tuple(
             [f"linear: {msg}" for msg in lin.messages]
             + [f"nonlinear: {msg}" for msg in nl.messages]
         ),
+        require_agreement=loop.require_agreement,
     )
 
 
@@ -833,6 +957,7 @@ def run_verification(
     t_end: float | None = None,
     settings: LoopSettings | None = None,
     tolerance: float = DEFAULT_TOLERANCE,
+    require_agreement: bool = False,
     speeds: Sequence[float] | None = None,
     progress: Progress | None = None,
     **changes: Any,
@@ -878,7 +1003,10 @@ def run_verification(
         derivative, anti-windup and extra delay. Its ``reference`` and ``t_end`` are
         replaced by each step and ``t_end``.
     tolerance : float
-        Agreement tolerance on max |z_nl - z_lin| / step [-] (default 0.02).
+        Agreement tolerance on max |z_nl - z_lin| / step [-] (default 0.02): reported.
+    require_agreement : bool
+        Make the agreement a criterion of the verdict too (default: reported only; the
+        criteria are :data:`CRITERIA`).
     speeds : sequence of float, optional
         Other speeds [m/s] to check the same gains at (off-design).
     progress : callable, optional
@@ -972,7 +1100,7 @@ def run_verification(
         "linear_model": stability_margins(tf, gains),
         "linear_model_with_actuator": stability_margins(tf_act, gains),
     }
-    loop = _Loop(gains, run, tolerance)
+    loop = _Loop(gains, run, tolerance, bool(require_agreement))
     model = build_nonlinear_model(veh, conv, u0)
     jac = _jacobian_error(model, analysis)
     step_runs = _verify_steps(
@@ -1021,6 +1149,7 @@ def run_verification(
         steps=step_runs,
         off_design=tuple(checks),
         notes=tuple(notes),
+        require_agreement=bool(require_agreement),
     )
 
 
@@ -1037,17 +1166,19 @@ class CascadeVerification:
     the nonlinear vehicle: the design, and one :class:`StepVerification` per depth change.
 
     ``verified``: the closed loop is stable (exact delay, at the stern plane) and every step
-    agrees (nonlinear within the tolerance of linear) and settles.
+    passes (:attr:`StepVerification.passes`, :data:`CRITERIA`: settled, no sustained limit
+    cycle at the travel limit; the agreement with the linear model reported beside it).
     """
 
     vehicle: Vehicle
     design: Any  # CascadeDesign
     steps: tuple[StepVerification, ...]
+    require_agreement: bool = False
 
     @property
     def verified(self) -> bool:
-        """Stable, and every step agrees and settles."""
-        return self.design.margins.stable and all(s.agrees and s.settled for s in self.steps)
+        """Stable, and every step passes."""
+        return self.design.margins.stable and all(s.passes for s in self.steps)
 
     def summary(self) -> list[str]:
         """The design, its margins at the stern plane, one line per step."""
@@ -1061,6 +1192,8 @@ class CascadeVerification:
             f"{'stable' if m.stable else 'UNSTABLE'}",
         ]
         lines += [s.verdict + "; " + _metric_text(s) for s in self.steps]
+        tolerance = self.steps[0].tolerance if self.steps else DEFAULT_TOLERANCE
+        lines.append(criteria_text(tolerance, self.require_agreement))
         lines.append("VERIFIED" if self.verified else "NOT VERIFIED")
         return lines
 
@@ -1072,6 +1205,10 @@ class CascadeVerification:
                 "structure": "cascade",
                 "design": self.design.to_dict(),
                 "steps": [s.to_dict(include_series) for s in self.steps],
+                "criteria": list(CRITERIA),
+                "require_agreement": self.require_agreement,
+                "deviation_measure": "max |z_nonlinear - z_linear| / step, same actuator",
+                "stable": bool(self.design.margins.stable),
                 "verified": self.verified,
             }
         )
@@ -1085,6 +1222,7 @@ def run_cascade_verification(
     t_end: float | None = None,
     settings: LoopSettings | None = None,
     tolerance: float = DEFAULT_TOLERANCE,
+    require_agreement: bool = False,
     convention: str | None = None,
     speed: float | None = None,
     progress: Progress | None = None,
@@ -1103,7 +1241,9 @@ def run_cascade_verification(
     settings : LoopSettings, optional
         As for :func:`run_verification` (default dt 0.02 s, the vehicle's servo).
     tolerance : float
-        Agreement tolerance on max |z_nl - z_lin| / step [-].
+        Agreement tolerance on max |z_nl - z_lin| / step [-]: reported.
+    require_agreement : bool
+        Make the agreement a criterion of the verdict too (default: reported only).
     convention, speed
         Of the models (default: the vehicle's).
     progress : callable, optional
@@ -1116,14 +1256,14 @@ def run_cascade_verification(
     )
     run = (LoopSettings(dt=0.02) if settings is None else settings).with_servo(veh.servo)
     t = CASCADE_T_END if t_end is None else t_end
-    loop = _Loop(design.gains, run.replace(t_end=t), tolerance)
+    loop = _Loop(design.gains, run.replace(t_end=t), tolerance, bool(require_agreement))
     analysis = analyse_model(veh, convention, speed)
     model = build_nonlinear_model(veh, analysis.model.convention, analysis.model.speed)
     out = []
     for step in step_list:
         say(f"simulate: cascade, {step:g} m step, linear and nonlinear")
         out.append(_verify_step(loop, analysis.model, model, step, t))
-    return CascadeVerification(veh, design, tuple(out))
+    return CascadeVerification(veh, design, tuple(out), bool(require_agreement))
 
 
 # ----------------------------------------------------------------------- Table II designs
@@ -1137,6 +1277,7 @@ def verify_paper_designs(
     steps: Sequence[float] = DEFAULT_STEPS,
     dt: float = 0.02,
     tolerance: float = DEFAULT_TOLERANCE,
+    require_agreement: bool = False,
     progress: Progress | None = None,
 ) -> PaperDesignVerification:
     """Verify Kadam & Tiwari's Table II designs (rule ``'paper'``) on vehicles.
@@ -1152,7 +1293,7 @@ def verify_paper_designs(
     fit_method : str
         ``'paper'`` (default): the printed IPDT model K = 1.47, d = 0.5 s, so the gains are
         Table II's; another method re-tunes the rule on each vehicle's own fit.
-    steps, dt, tolerance, progress
+    steps, dt, tolerance, require_agreement, progress
         As for :func:`run_verification`.
 
     Returns
@@ -1179,6 +1320,7 @@ def verify_paper_designs(
                     steps=steps,
                     dt=dt,
                     tolerance=tolerance,
+                    require_agreement=require_agreement,
                 )
             )
     return PaperDesignVerification(tuple(float(a) for a in gain_margins), tuple(results))
