@@ -20,7 +20,6 @@ from typing import Any, TypeVar
 import numpy as np
 
 __all__ = [
-    "any_nan",
     "check_backend",
     "compiled",
     "default_threads",
@@ -72,11 +71,21 @@ def default_threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def jitable(fn: F) -> F:
-    """Mark ``fn`` callable from compiled code; it stays the same Python function."""
-    if numba is not None:
-        register_jitable(fn)
-    return fn
+def jitable(fn: F | None = None, *, inline: bool = False) -> Any:
+    """Mark ``fn`` callable from compiled code; it stays the same Python function.
+
+    ``@jitable(inline=True)`` also inlines it into its compiled callers (numba's
+    ``inline='always'``): for the per-sample functions of a loop over lanes, where a call
+    per lane costs more than its arithmetic and keeps the loop from running over several
+    lanes at once.
+    """
+
+    def mark(f: F) -> F:
+        if numba is not None:
+            register_jitable(inline="always" if inline else "never")(f)
+        return f
+
+    return mark if fn is None else mark(fn)
 
 
 def select(cond: Any, a: Any, b: Any) -> Any:
@@ -88,26 +97,31 @@ def select(cond: Any, a: Any, b: Any) -> Any:
 
 
 if numba is not None:
+    from numba.extending import intrinsic
 
-    @overload(select)
+    @intrinsic
+    def _pick(typingctx, cond, a, b):  # type: ignore[no-untyped-def]  # numba's signature
+        # one LLVM ``select`` (no branch): loops over lanes stay free of control flow
+        kind = typingctx.unify_types(a, b)
+        if not isinstance(kind, (numba.types.Number, numba.types.Boolean)):
+            return None
+
+        def codegen(context, builder, sig, args):  # type: ignore[no-untyped-def]
+            x = context.cast(builder, args[1], sig.args[1], kind)
+            y = context.cast(builder, args[2], sig.args[2], kind)
+            return builder.select(args[0], x, y)
+
+        return kind(cond, a, b), codegen
+
+    @overload(select, inline="always")
     def _select(cond, a, b):  # type: ignore[no-untyped-def]  # numba compares the signatures
         if isinstance(cond, numba.types.Boolean):
+            if isinstance(a, (numba.types.Number, numba.types.Boolean)) and isinstance(
+                b, (numba.types.Number, numba.types.Boolean)
+            ):
+                return lambda cond, a, b: _pick(cond, a, b)
             return lambda cond, a, b: a if cond else b
         return lambda cond, a, b: np.where(cond, a, b)
-
-
-def any_nan(x: Any) -> bool:
-    """True if ``x`` (a float or an array) is or holds a NaN."""
-    return bool(np.any(x != x))
-
-
-if numba is not None:
-
-    @overload(any_nan)
-    def _any_nan(x):  # type: ignore[no-untyped-def]  # numba compares the signatures
-        if isinstance(x, numba.types.Float):
-            return lambda x: x != x
-        return lambda x: np.any(x != x)
 
 
 def python_only(fn: F) -> F:

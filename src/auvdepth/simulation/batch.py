@@ -32,6 +32,7 @@ from auvdepth.models.controller import CascadeGains, ControllerGains
 from auvdepth.simulation.inputs import LoopSettings, setup_run
 from auvdepth.simulation.linear import discretize_observer
 from auvdepth.simulation.loop import (
+    LANES,
     LINEAR,
     N_CONTROLLER_STATES,
     OBSERVER_Z,
@@ -84,7 +85,10 @@ def _numpy_lanes(
     L = int(max(steps.max(), nq)) + 2
     ring = np.zeros((L, N))
     lanes = np.arange(N)
-    x = np.zeros((N, n))
+    one_delay = bool(np.all(steps == steps[0]))
+    phi = np.moveaxis(disc.phi, 0, -1).copy()  # lanes last, as in the compiled loop
+    g0, g1 = disc.gamma0.T.copy(), disc.gamma1.T.copy()
+    x = np.zeros((n, N))
     st = np.zeros((N_CONTROLLER_STATES, N))
     acc = np.empty((N_ACCUMULATORS, N))
     metrics_start(acc)
@@ -93,33 +97,44 @@ def _numpy_lanes(
     kept = np.flatnonzero(keep_slot >= 0)
     rows = keep_slot[kept]
     for k in range(K):
-        y = x[:, output_index].copy()
-        pitch, rate = (x[:, j].copy() if j >= 0 else 0.0 for j in pitch_states)
+        y = x[output_index]
+        pitch, rate = (x[j] if j >= 0 else 0.0 for j in pitch_states)
         _, a = control_step(c, st, ALL, y, reference[k], pitch, rate)
         metrics_update(
             acc, ALL, ms, k, time[k], time[k - 1] if k else time[0], y, raw_reference[k] - y, a
         )
         if np.any(alive):
-            envelope[0, 0, k] = min(envelope[0, 0, k], float(np.min(y[alive])))
-            envelope[0, 1, k] = max(envelope[0, 1, k], float(np.max(y[alive])))
+            live_y = y if alive.all() else y[alive]
+            envelope[0, 0, k] = min(envelope[0, 0, k], float(np.min(live_y)))
+            envelope[0, 1, k] = max(envelope[0, 1, k], float(np.max(live_y)))
         live = alive[kept]
         depth[rows[live], k] = y[kept[live]]
         applied[rows[live], k] = a[kept[live]]
         ring[k % L] = a
         if k == K - 1:
             break
-        a0 = np.where(k >= steps, ring[(k - steps) % L, lanes], 0.0)
-        a1 = np.where(k >= steps + 1, ring[(k - steps - 1) % L, lanes], 0.0)
+        if one_delay:  # a_{k-n}, a_{k-n-1}: rows of the ring
+            a0 = ring[(k - steps[0]) % L] if k >= steps[0] else 0.0
+            a1 = ring[(k - steps[0] - 1) % L] if k >= steps[0] + 1 else 0.0
+        else:
+            a0 = np.where(k >= steps, ring[(k - steps) % L, lanes], 0.0)
+            a1 = np.where(k >= steps + 1, ring[(k - steps - 1) % L, lanes], 0.0)
         if c.observer:
             z0 = ring[(k - nq) % L] if k >= nq else 0.0
             z1 = ring[(k - nq - 1) % L] if k >= nq + 1 else 0.0
             st[OBSERVER_Z] = c.ob_u_pole * st[OBSERVER_Z] + c.ob_h0 * z0 + c.ob_h1 * z1
-        xn = np.matmul(disc.phi, x[:, :, None])[:, :, 0] + disc.gamma0 * a0[:, None]
-        xn = xn + disc.gamma1 * a1[:, None]
-        dead = alive & ~(np.sum(xn * xn, axis=1) < bound * bound)
-        samples[dead] = k + 1
-        alive &= ~dead
-        xn[~alive] = 0.0
+        xn = phi[:, 0] * x[0]  # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1}
+        for j in range(1, n):
+            xn += phi[:, j] * x[j]
+        xn += g0 * a0
+        xn += g1 * a1
+        inside = np.sum(xn * xn, axis=0) < bound * bound
+        if not inside.all():  # a variant that left the bound stops
+            dead = alive & ~inside
+            samples[dead] = k + 1
+            alive &= ~dead
+        if not alive.all():  # (a stopped variant's state is held at 0)
+            xn[:, ~alive] = 0.0
         x = xn
     metrics_finish(acc, ALL, ms, K, time[min(ms.step_index, K - 1)], metrics, ALL)
 
@@ -142,7 +157,7 @@ def _numba_lanes(
     from concurrent.futures import ThreadPoolExecutor
 
     N, n = disc.gamma0.shape
-    blocks = max(1, -(-N // 64))  # lanes of a block stay in cache
+    blocks = max(1, -(-N // LANES))  # lanes of a block stay in cache
     width = -(-N // blocks)
     lane = np.concatenate([np.arange(N), np.zeros(blocks * width - N, dtype=np.int64)])
 

@@ -56,6 +56,11 @@ IntArray = NDArray[np.int64]
 ANTI_WINDUP_CODES = {"none": 0, "back_calculation": 1, "conditional": 2}
 _BACK_CALCULATION, _CONDITIONAL = 1, 2
 
+#: Most lanes of one :func:`run_loop` call. Its per-lane work arrays have this many
+#: columns, a compile-time constant: the rows of a state array then lie at known distances,
+#: and the compiler runs each loop over lanes several lanes at a time.
+LANES = 64
+
 #: Plant kinds of :class:`DiscretePlant`.
 LINEAR, NONLINEAR, EXTERNAL = 0, 1, 2
 
@@ -124,18 +129,18 @@ class DiscretePlant(NamedTuple):
 # --------------------------------------------------------------------------- the law
 
 
-@jitable
+@jitable(inline=True)
 def _integral_step(anti_windup: int, gain: float, ie: Any, w: Any, u: Any) -> Any:
     # the integral's increment: ie, less what anti-windup takes while w (the limited
     # output) differs from u (back-calculation with tracking gain dt/Tt, or conditional)
-    if anti_windup == _BACK_CALCULATION:
-        return ie + gain * (w - u)
-    if anti_windup == _CONDITIONAL:
-        return select((w != u) & (ie * (u - w) > 0.0), 0.0, ie)
-    return ie
+    back = ie + gain * (w - u)
+    held = select((w != u) & (ie * (u - w) > 0.0), 0.0, ie)
+    return select(
+        anti_windup == _BACK_CALCULATION, back, select(anti_windup == _CONDITIONAL, held, ie)
+    )
 
 
-@jitable
+@jitable(inline=True)
 def control_step(
     c: LoopCoefficients, st: Any, i: Any, y: Any, r: Any, pitch: Any, rate: Any
 ) -> tuple[Any, Any]:
@@ -145,41 +150,45 @@ def control_step(
     Returns the command u_k and the applied angle a_k [rad]. ``y`` and ``r`` are the
     measured and the (pre-filtered) commanded depth [m], ``pitch`` and ``rate`` the
     measured theta [rad] and q [rad/s] (used by a cascade only): scalars, or arrays over
-    the lanes with ``i = slice(None)`` (the same code, vectorised by numpy).
+    the lanes with ``i = slice(None)`` (the same code, vectorised by numpy). Every state is
+    written on every call and the options pick values (:func:`~auvdepth.jit.select`), so
+    that the compiled loop over lanes has no branches.
     """
     e = r - y
-    s = e if c.on_error else -y
+    s = select(c.on_error, e, -y)
     d = c.d_alpha * st[_D, i] + c.d_gain * (s - st[_S, i])
     st[_D, i] = d
     st[_S, i] = s
     u = c.kp * e + st[_I, i] + d
     ie = c.ki_dt * e
-    if c.cascade:  # u is the pitch command of the inner loop, limited to +-pitch_limit
-        tc = np.minimum(np.maximum(u, -c.pitch_limit), c.pitch_limit)
-        st[_C, i] = tc
-        st[_I, i] += _integral_step(c.anti_windup, c.tracking_gain, ie, tc, u)
-        ep = tc - pitch
-        u = c.pitch_kp * ep + st[_J, i] - c.pitch_kd * rate
-        ie = c.pitch_ki_dt * ep
-    if c.observer:
-        v = c.ob_y_pole * st[_V, i] + c.ob_y_prev * st[_Y, i] + c.ob_y_now * y
-        st[_V, i] = v
-        st[_Y, i] = y
-        u = u - ((y - v) * c.ob_inv_gain_tc - st[_Z, i])
+    # a cascade: u is the pitch command of the inner loop, limited to +-pitch_limit
+    tc = np.minimum(np.maximum(u, -c.pitch_limit), c.pitch_limit)
+    st[_C, i] = tc
+    outer = _integral_step(c.anti_windup, c.tracking_gain, ie, tc, u)
+    ep = tc - pitch
+    u = select(c.cascade, c.pitch_kp * ep + st[_J, i] - c.pitch_kd * rate, u)
+    ie = select(c.cascade, c.pitch_ki_dt * ep, ie)
+    # the disturbance observer (its filter stays at rest when it is off)
+    v = c.ob_y_pole * st[_V, i] + c.ob_y_prev * st[_Y, i] + c.ob_y_now * y
+    st[_V, i] = v
+    st[_Y, i] = y
+    u = select(c.observer, u - ((y - v) * c.ob_inv_gain_tc - st[_Z, i]), u)
+    # the stern-plane actuator: the travel limit on the lag's state, a_k = clip(lag(u_k)),
+    # or on the command, a_k = lag(clip(u_k)); w is the limited command
     a_prev = st[_A, i]
     lo = np.maximum(a_prev - c.rate_band, -c.saturation)
     hi = np.minimum(a_prev + c.rate_band, c.saturation)
-    if c.limit_on_state:  # the lag's state is limited: a_k = clip(lag(u_k))
-        free = u if c.beta == 1.0 else a_prev + c.beta * (u - a_prev)
-        a = np.minimum(np.maximum(free, lo), hi)
-        w = select(a == free, u, a_prev + (a - a_prev) / c.beta)
-    else:  # the command is limited, then lagged: a_k = lag(clip(u_k))
-        w = np.minimum(np.maximum(u, lo), hi)
-        a = w if c.beta == 1.0 else a_prev + c.beta * (w - a_prev)
-    if c.cascade:
-        st[_J, i] += _integral_step(c.anti_windup, c.pitch_tracking_gain, ie, w, u)
-    else:
-        st[_I, i] += _integral_step(c.anti_windup, c.tracking_gain, ie, w, u)
+    free = select(c.beta == 1.0, u, a_prev + c.beta * (u - a_prev))
+    a_state = np.minimum(np.maximum(free, lo), hi)
+    w_state = select(a_state == free, u, a_prev + (a_state - a_prev) / c.beta)
+    w_command = np.minimum(np.maximum(u, lo), hi)
+    a_command = select(c.beta == 1.0, w_command, a_prev + c.beta * (w_command - a_prev))
+    w = select(c.limit_on_state, w_state, w_command)
+    a = select(c.limit_on_state, a_state, a_command)
+    gain = select(c.cascade, c.pitch_tracking_gain, c.tracking_gain)
+    inner = _integral_step(c.anti_windup, gain, ie, w, u)
+    st[_I, i] += select(c.cascade, outer, inner)
+    st[_J, i] += select(c.cascade, inner, 0.0)
     st[_A, i] = a
     return u, a
 
@@ -240,7 +249,7 @@ def advance(
     """x_{k+1} of every lane (columns of ``x``) into ``xn``, with the held inputs
     a_{k-n} = a0 and a_{k-n-1} = a1 of each lane; ``inside[i]`` becomes False for a lane
     that leaves the divergence bound (or whose state is not finite)."""
-    nx, width = x.shape
+    nx, width = x.shape[0], min(inside.shape[0], LANES)
     if plant.kind == LINEAR:  # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1} + load_k
         phi, g0, g1, load = plant.phi, plant.gamma0, plant.gamma1, plant.load  # (hoisted)
         for r in range(nx):
@@ -299,7 +308,8 @@ def run_loop(
     metrics: FloatArray,
     samples: IntArray,
 ) -> None:
-    """The closed loop of every lane i of ``plant`` (a column of its arrays).
+    """The closed loop of every lane i of ``plant`` (a column of its arrays, at most
+    :data:`LANES` of them).
 
     Each lane starts from ``x0[:, i]`` (nx, lanes) and runs the same arithmetic whatever
     the other lanes (the samples are the outer loop, the lanes the inner one); it stops
@@ -313,20 +323,26 @@ def run_loop(
     """
     n_samples = reference.shape[0]
     nx, width = x0.shape
+    if width > LANES:
+        raise ValueError("run_loop takes at most LANES lanes per call")
+    width = min(width, LANES)  # (so the compiler knows the bound too)
     out = plant.output_index
     nq = c.ob_delay_steps
     size = max(int(plant.delay_steps.max()), nq) + 2
-    ring = np.zeros((size, width))  # a_{k - size + 1} ... a_k of each lane
-    x = x0.copy()
-    xn = np.empty_like(x)
-    a0, a1 = np.zeros(width), np.zeros(width)
-    y_k, u_k, a_k = np.zeros(width), np.zeros(width), np.zeros(width)  # this sample's
-    st = np.zeros((N_CONTROLLER_STATES, width))
-    acc = np.empty((N_ACCUMULATORS, width))
+    ring = np.zeros((size, LANES))  # a_{k - size + 1} ... a_k of each lane
+    x = np.zeros((nx, LANES))
+    x[:, :width] = x0
+    xn = np.zeros_like(x)
+    a0, a1 = np.zeros(LANES), np.zeros(LANES)
+    y_k, u_k, a_k = np.zeros(LANES), np.zeros(LANES), np.zeros(LANES)  # this sample's
+    st = np.zeros((N_CONTROLLER_STATES, LANES))
+    acc = np.empty((N_ACCUMULATORS, LANES))
     metrics_start(acc)
     alive = np.ones(width, dtype=np.bool_)
+    all_alive = True
     inside = np.ones(width, dtype=np.bool_)
     steps = plant.delay_steps
+    kept = np.flatnonzero(keep_slot >= 0)
     for li in range(width):
         st[_S, li] = -x[out, li]  # before t_0 the command is 0: both derivative signals -y_0
         samples[li] = n_samples
@@ -345,27 +361,26 @@ def run_loop(
             e = raw_reference[k]
             for li in range(width):
                 metrics_update(acc, li, ms, k, t, t_prev, y_k[li], e - y_k[li], a_k[li])
-        if envelope.shape[0] > 0:
+        if envelope.shape[0] > 0:  # (a stopped lane's depth is held at 0: left out)
+            lo, hi = envelope[0, k], envelope[1, k]
             for li in range(width):
-                if alive[li]:
-                    envelope[0, k] = min(envelope[0, k], y_k[li])
-                    envelope[1, k] = max(envelope[1, k], y_k[li])
-        for li in range(width):  # the kept series, while the lane is alive
-            if keep_slot[li] < 0:
-                continue
-            if alive[li]:
-                row = keep_slot[li]
+                lo = min(lo, y_k[li] if alive[li] else lo)
+                hi = max(hi, y_k[li] if alive[li] else hi)
+            envelope[0, k], envelope[1, k] = lo, hi
+        for lane in kept:  # the kept series, while the lane is alive
+            if alive[lane]:
+                row = keep_slot[lane]
                 if states.shape[0] > 0:
                     for j in range(nx):
-                        states[row, k, j] = x[j, li]
+                        states[row, k, j] = x[j, lane]
                 if depth.shape[0] > 0:
-                    depth[row, k] = y_k[li]
+                    depth[row, k] = y_k[lane]
                 if command.shape[0] > 0:
-                    command[row, k] = u_k[li]
+                    command[row, k] = u_k[lane]
                 if applied.shape[0] > 0:
-                    applied[row, k] = a_k[li]
+                    applied[row, k] = a_k[lane]
                 if pitch_command.shape[0] > 0:  # a cascade's theta_c
-                    pitch_command[row, k] = st[_C, li]
+                    pitch_command[row, k] = st[_C, lane]
         if k == n_samples - 1:
             break
         for li in range(width):  # the delayed inputs a_{k-n}, a_{k-n-1} from the ring
@@ -383,15 +398,19 @@ def run_loop(
                 z1 = ring[j1, li] if k > nq else 0.0
                 st[_Z, li] = c.ob_u_pole * st[_Z, li] + c.ob_h0 * z0 + c.ob_h1 * z1
         advance(plant, hook, x, xn, a0, a1, k, t, inside)
-        for li in range(width):  # a lane that left the bound stops (its state is held at 0)
-            if alive[li] and not inside[li]:
-                alive[li] = False
-                samples[li] = k + 1
-            if not alive[li]:
-                for j in range(nx):
-                    xn[j, li] = 0.0
-        if not alive.any():
-            break
+        if not inside.all():  # a lane that left the bound stops
+            for li in range(width):
+                if alive[li] and not inside[li]:
+                    alive[li] = False
+                    samples[li] = k + 1
+            if not alive.any():
+                break
+            all_alive = False
+        if not all_alive:  # (a stopped lane's state is held at 0)
+            for li in range(width):
+                if not alive[li]:
+                    for j in range(nx):
+                        xn[j, li] = 0.0
         x, xn = xn, x
     if metrics.shape[0] > 0:
         for li in range(width):

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from auvdepth.errors import InputError
-from auvdepth.jit import any_nan, compiled, jitable, numba_available, select
+from auvdepth.jit import compiled, jitable, numba_available, select
 from auvdepth.simulation.zoh import GRID_TOLERANCE
 from auvdepth.textformat import json_degrees, json_number
 from auvdepth.validation import finite, positive
@@ -81,22 +81,27 @@ def metrics_start(m: Any) -> None:
     m[_JOUT] = -1.0
 
 
-@jitable
+@jitable(inline=True)
 def _crossing(
-    m: Any, i: Any, slot: int, level: float, p: Any, first: bool, t: float, t0: float
+    m: Any, i: Any, slot: int, level: float, p: Any, on: Any, first: bool, t: float, t0: float
 ) -> None:
-    # first time the progress p reaches ``level``, interpolated linearly between samples
+    # first time the progress p reaches ``level`` (while ``on``), interpolated linearly
+    # between samples
     dp = p - m[_PPREV, i]
-    at = t if first else t0 + (t - t0) * (level - m[_PPREV, i]) / select(dp == 0.0, 1.0, dp)
-    m[slot, i] = select((m[slot, i] != m[slot, i]) & (p >= level), at, m[slot, i])
+    at = select(first, t, t0 + (t - t0) * (level - m[_PPREV, i]) / select(dp == 0.0, 1.0, dp))
+    m[slot, i] = select(on & (m[slot, i] != m[slot, i]) & (p >= level), at, m[slot, i])
 
 
-@jitable
+@jitable(inline=True)
 def metrics_update(
     m: Any, i: Any, ms: MetricSettings, k: int, t: float, t_prev: float, y: Any, e: Any, a: Any
 ) -> None:
     """Add sample k of lane ``i`` at time ``t`` [s] (the previous at ``t_prev``): depth
-    ``y`` [m], error ``e`` = command - depth [m], applied angle ``a`` [rad]."""
+    ``y`` [m], error ``e`` = command - depth [m], applied angle ``a`` [rad].
+
+    Every accumulator is written on every sample (a value selected, no branch on the lane's
+    data), so that compiled code can run it over many lanes at once.
+    """
     h = t - t_prev
     ae = np.abs(e)
     se = e * e
@@ -109,26 +114,25 @@ def metrics_update(
     m[_PEAK, i] = np.maximum(m[_PEAK, i], aa)
     m[_SAT, i] += h * m[_ATLIMIT, i]
     m[_ATLIMIT, i] = select(aa >= ms.saturation_threshold, 1.0, 0.0)
-    k0 = ms.step_index
-    if k == k0:
-        m[_Y0, i] = y if ms.initial != ms.initial else ms.initial + 0.0 * y
-        m[_SIZE, i] = ms.final - m[_Y0, i]
-    if k >= k0:
-        size = m[_SIZE, i]
-        p = (y - m[_Y0, i]) / select(size == 0.0, 1.0, size)  # 0 at the start, 1 at the target
-        if any_nan(m[_T90, i]):  # a crossing still to find (the 10 % one comes first)
-            _crossing(m, i, _T10, 0.1, p, k == k0, t, t_prev)
-            _crossing(m, i, _T90, 0.9, p, k == k0, t, t_prev)
-        m[_PMAX, i] = np.maximum(m[_PMAX, i], p)
-        dev = np.abs(p - 1.0)
-        outside = dev > ms.band
-        after = np.logical_not(outside) & (m[_JOUT, i] == k - 1)
-        m[_DAFTER, i] = select(after, dev, m[_DAFTER, i])
-        m[_TAFTER, i] = select(after, t, m[_TAFTER, i])
-        m[_JOUT, i] = select(outside, k, m[_JOUT, i])
-        m[_DOUT, i] = select(outside, dev, m[_DOUT, i])
-        m[_TOUT, i] = select(outside, t, m[_TOUT, i])
-        m[_PPREV, i] = p
+    first = k == ms.step_index  # the step's sample: the start of the measured response
+    on = k >= ms.step_index
+    y0 = select(first, select(ms.initial != ms.initial, y, ms.initial + 0.0 * y), m[_Y0, i])
+    size = select(first, ms.final - y0, m[_SIZE, i])
+    m[_Y0, i] = y0
+    m[_SIZE, i] = size
+    p = (y - y0) / select(size == 0.0, 1.0, size)  # 0 at the start, 1 at the target
+    _crossing(m, i, _T10, 0.1, p, on, first, t, t_prev)
+    _crossing(m, i, _T90, 0.9, p, on, first, t, t_prev)
+    m[_PMAX, i] = select(on, np.maximum(m[_PMAX, i], p), m[_PMAX, i])
+    dev = np.abs(p - 1.0)
+    outside = on & (dev > ms.band)
+    after = on & np.logical_not(dev > ms.band) & (m[_JOUT, i] == k - 1)
+    m[_DAFTER, i] = select(after, dev, m[_DAFTER, i])
+    m[_TAFTER, i] = select(after, t, m[_TAFTER, i])
+    m[_JOUT, i] = select(outside, k, m[_JOUT, i])
+    m[_DOUT, i] = select(outside, dev, m[_DOUT, i])
+    m[_TOUT, i] = select(outside, t, m[_TOUT, i])
+    m[_PPREV, i] = select(on, p, m[_PPREV, i])
 
 
 @jitable
