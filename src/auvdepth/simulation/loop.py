@@ -252,23 +252,26 @@ def advance(
     nx, width = x.shape[0], min(inside.shape[0], LANES)
     if plant.kind == LINEAR:  # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1} + load_k
         phi, g0, g1, load = plant.phi, plant.gamma0, plant.gamma1, plant.load  # (hoisted)
+        fractional = plant.delay_fraction.max() > 0.0  # else gamma1 = 0
+        norm2 = np.zeros(width)
         for r in range(nx):
             for li in range(width):
-                xn[r, li] = 0.0
-            for j in range(nx):
+                xn[r, li] = phi[r, 0, li] * x[0, li]
+            for j in range(1, nx):
                 for li in range(width):
                     xn[r, li] += phi[r, j, li] * x[j, li]
             for li in range(width):
                 xn[r, li] += g0[r, li] * a0[li]
-                xn[r, li] += g1[r, li] * a1[li]  # 0 without a fractional delay
+            if fractional:
+                for li in range(width):
+                    xn[r, li] += g1[r, li] * a1[li]
             if load.shape[0] > 0:
                 for li in range(width):
                     xn[r, li] += load[k, r]
+            for li in range(width):
+                norm2[li] += xn[r, li] * xn[r, li]
         for li in range(width):
-            norm2 = 0.0
-            for r in range(nx):
-                norm2 += xn[r, li] * xn[r, li]
-            inside[li] = norm2 < plant.bound * plant.bound  # also False for inf and nan
+            inside[li] = norm2[li] < plant.bound * plant.bound  # also False for inf and nan
         return
     for li in range(width):
         frac = plant.delay_fraction[li]
