@@ -53,6 +53,7 @@ from auvdepth.errors import InputError
 __all__ = [
     "BYTES_PER_SAMPLE",
     "CONTROLLER_GAIN",
+    "DAMPING",
     "DELAY",
     "DEPTH",
     "DEPTH_CHANGE",
@@ -64,6 +65,7 @@ __all__ = [
     "LOAD_RATE",
     "MAX_SAMPLES",
     "PHASE_MARGIN",
+    "PITCH_LIMIT_DEG",
     "RATE_LIMIT",
     "SAMPLE_TIME",
     "SPEED",
@@ -309,6 +311,10 @@ PHASE_MARGIN = Bounds(
     low_open=True,
     high_open=True,
 )
+#: Damping ratio zeta [-] of the pitch poles of a cascade's pole-placement inner loop.
+DAMPING = Bounds(0.05, 5.0, "", "give a damping ratio of 0.05 to 5")
+#: Limit of a cascade's pitch command [deg], where it is given in degrees (CLI, URL).
+PITCH_LIMIT_DEG = Bounds(0.1, 89.0, "deg", "give a pitch-command limit of 0.1 to 89 degrees")
 #: Forward speed u0 [m/s]: [1e-3, 1e3], as a vehicle file's ``speed``.
 SPEED = Bounds(
     1e-3,

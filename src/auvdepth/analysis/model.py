@@ -91,6 +91,32 @@ class ModelAnalysis:
         return None if self.split is None else self.split.integrator_gain
 
     @property
+    def single_loop_obstacle(self) -> str | None:
+        """Why the single depth loop (a PD on depth to the stern plane, Kadam & Tiwari eq.
+        (19)) is not designed for this vehicle, or None where it is.
+
+        An open-loop unstable depth plane (REMUS 100: the Munk moment M_w w puts two poles
+        in the right half-plane) has no IPDT model to tune on, and no depth-only PD on the
+        stern plane stabilises it: a cascade with an inner pitch loop is designed instead
+        (:mod:`auvdepth.design.cascade`). ``--structure auto`` and the tuner's page decide
+        by this and say so with this sentence.
+
+        Examples
+        --------
+        >>> print(analyse_model("remus-100").single_loop_obstacle)  # doctest: +ELLIPSIS
+        remus-100: the depth plane is open-loop unstable (poles 0.434-0.168j, ...
+        >>> analyse_model("kadam-tiwari").single_loop_obstacle is None
+        True
+        """
+        if self.open_loop_stable:
+            return None
+        return (
+            f"{self.vehicle.name}: the depth plane is open-loop unstable (poles "
+            + ", ".join(f"{p:.3g}" for p in self.poles if p.real > 1e-9)
+            + "), which no depth-only PD on the stern plane stabilises"
+        )
+
+    @property
     def convention_description(self) -> str:
         """One line on the convention."""
         return CONVENTIONS[self.model.convention]

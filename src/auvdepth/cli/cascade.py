@@ -52,16 +52,13 @@ def structure_args(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--damping",
-        type=Number(v.Bounds(0.05, 5.0, "", "give a damping ratio of 0.05 to 5"), "damping"),
+        type=Number(v.DAMPING, "damping"),
         default=0.8,
         help="cascade, pole-placement: damping ratio of the pitch poles [-] (default 0.8)",
     )
     g.add_argument(
         "--pitch-limit-deg",
-        type=Number(
-            v.Bounds(0.1, 89.0, "deg", "give a pitch-command limit of 0.1 to 89 degrees"),
-            "pitch limit",
-        ),
+        type=Number(v.PITCH_LIMIT_DEG, "pitch limit"),
         default=15.0,
         help="cascade: limit of the pitch command [deg] (default 15); the inner designs "
         "are kept to those whose proportional gain times this limit is within the stern "
@@ -78,14 +75,10 @@ def wants_cascade(args: argparse.Namespace, vehicle: Any) -> tuple[bool, str | N
     from auvdepth.analysis.model import analyse_model
 
     analysis = analyse_model(vehicle, args.convention, getattr(args, "speed", None))
-    if analysis.open_loop_stable:
+    obstacle = analysis.single_loop_obstacle
+    if obstacle is None:
         return False, None
-    return True, (
-        f"{vehicle.name}: the depth plane is open-loop unstable (poles "
-        + ", ".join(f"{p:.3g}" for p in analysis.poles if p.real > 1e-9)
-        + "), which no depth-only PD on the stern plane stabilises; using the cascade "
-        "(--structure single to insist)"
-    )
+    return True, f"{obstacle}; using the cascade (--structure single to insist)"
 
 
 def design_from_args(args: argparse.Namespace, vehicle: Any, delay: float = 0.0) -> Any:
