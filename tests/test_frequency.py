@@ -1036,6 +1036,24 @@ def test_margin_warnings_of_an_unstable_loop_say_so_only():
     assert margin_warnings(m) == ("the closed loop is unstable",)
 
 
+def test_a_gain_margin_below_one_is_held_to_the_bound_as_a_gain_reduction():
+    # kp/(s - 1): the closed-loop pole 1 - kp is stable for kp > 1; L(0) = -kp is the phase
+    # crossover, so GM = 1/kp < 1 (a gain reduction by kp destabilises; closed form)
+    from auvdepth.models.transfer import TransferFunctionModel
+
+    plant = TransferFunctionModel(np.array([1.0]), np.array([1.0, -1.0]), 0.0)
+    m = stability_margins(plant, ControllerGains(kp=3.0))  # reduction by 3 >= 2: met
+    assert m.stable and m.gain_margin == pytest.approx(1.0 / 3.0, rel=1e-12)
+    assert margin_warnings(m) == ()
+    m = stability_margins(plant, ControllerGains(kp=1.6))  # reduction by 1.6 < 2
+    assert m.gain_margin == pytest.approx(0.625, rel=1e-12)
+    assert margin_warnings(m) == (
+        "gain margin 0.625 is above 1/2 (a gain reduction by the factor 1.6 destabilises "
+        "the loop)",
+    )
+    assert margin_warnings(m, gain_margin=1.5) == ()
+
+
 def test_a_design_for_exactly_the_bound_meets_it():
     from auvdepth.design.tuning import tune
 

@@ -2177,7 +2177,9 @@ def margin_warnings(
     margins : Margins
         From :func:`stability_margins`.
     gain_margin : float
-        Smallest acceptable gain margin [-] (default 2).
+        Smallest acceptable gain margin [-] (default 2). A gain margin below 1 is the
+        factor of a gain reduction that destabilises the loop (a conditionally stable loop,
+        e.g. an open-loop unstable one): then 1/GM is held to this bound.
     phase_margin : float
         Smallest acceptable phase margin [rad] (default 30 deg).
     max_sensitivity : float
@@ -2206,8 +2208,15 @@ def margin_warnings(
         return ("the closed loop is unstable",)
     out = []
     slack = 1.0 - 1e-9
-    if margins.gain_margin < gain_margin * slack:
-        out.append(f"gain margin {margins.gain_margin:.4g} is below {gain_margin:g}")
+    gm = margins.gain_margin
+    if 0.0 < gm < 1.0:  # the nearest instability is a gain reduction
+        if 1.0 / gm < gain_margin * slack:
+            out.append(
+                f"gain margin {gm:.4g} is above 1/{gain_margin:g} (a gain reduction by the "
+                f"factor {1.0 / gm:.4g} destabilises the loop)"
+            )
+    elif gm < gain_margin * slack:
+        out.append(f"gain margin {gm:.4g} is below {gain_margin:g}")
     if margins.phase_margin < phase_margin * slack:
         out.append(
             f"phase margin {margins.phase_margin_deg:.4g} deg is below "
