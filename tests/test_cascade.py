@@ -12,7 +12,10 @@ import pytest
 import scipy.signal
 
 from auvdepth.analysis.cascade import (
+    BreakPointMargins,
+    break_point_warnings,
     cascade_margins,
+    cascade_warnings,
     inner_loop,
     response_margins,
     stern_plane_loop,
@@ -186,6 +189,38 @@ def test_design_stabilises_remus_and_reports_each_break_point():
     assert cascade_margins(REMUS, d.gains, input_delay=0.1 + 0.98 * extra).stable
     assert not cascade_margins(REMUS, d.gains, input_delay=0.1 + 1.02 * extra).stable
     assert "IPDT K" in d.notes[1] and d.to_dict()["structure"] == "cascade"
+
+
+def test_cascade_warnings_name_each_break_point_short_of_the_common_bounds():
+    from auvdepth.analysis.frequency import margin_warnings
+
+    servo = load_vehicle("remus-100").servo
+    kw = {"pitch_limit": math.radians(15.0), "travel_limit": servo.travel_limit}
+    # Am = 6 (the one design_cascade ranks best, `auvdepth tune --vehicle remus-100`): GM at
+    # the stern plane 0.636 (a gain reduction by 1.57 < 2 destabilises), the inner loop's
+    # 0.492 (by 2.03 >= 2: met, as exact_margin_inner requires)
+    m = design_cascade(REMUS, gain_margin=6.0, **kw).margins
+    assert m.stern_plane.gain_margin == pytest.approx(0.636, abs=5e-4)
+    assert m.inner.gain_margin == pytest.approx(0.492, abs=5e-4)
+    assert cascade_warnings(m) == tuple(
+        f"stern plane: {w}" for w in margin_warnings(m.stern_plane)
+    )
+    assert len(cascade_warnings(m)) == 1 and "factor 1.572" in cascade_warnings(m)[0]
+    # Am = 2: a fast outer loop, GM 1.19 and PM 8.7 deg at the pitch command, loops 2.06 apart
+    m = design_cascade(REMUS, gain_margin=2.0, **kw).margins
+    found = cascade_warnings(m)
+    assert "pitch command: gain margin 1.187 is below 2" in found
+    assert "pitch command: phase margin 8.66 deg is below 30 deg" in found
+    assert found[-1] == (
+        "bandwidth separation w_c inner / w_c outer = 2.06 is below 3: the loops interact"
+    )
+    # the bounds themselves are met (a design for exactly them)
+    at = BreakPointMargins(2.0, math.radians(30.0), 1.0, 1.0, 2.0)
+    assert break_point_warnings(at) == ()
+    assert break_point_warnings(at, gain_margin=2.5, phase_margin=math.radians(31.0)) == (
+        "gain margin 2 is below 2.5",
+        "phase margin 30 deg is below 31 deg",
+    )
 
 
 def test_outer_ipdt_model_is_the_ramp_asymptote_of_a_simulated_pitch_step():

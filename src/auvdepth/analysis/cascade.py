@@ -37,16 +37,25 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from auvdepth.analysis.frequency import Margins, stability_margins
+from auvdepth.analysis.frequency import (
+    COMMON_GAIN_MARGIN,
+    COMMON_PHASE_MARGIN,
+    Margins,
+    margin_warnings,
+    stability_margins,
+)
 from auvdepth.errors import InputError
 from auvdepth.models.controller import CascadeGains, ControllerGains
 from auvdepth.models.linear import STATE_NAMES, LinearModel
 from auvdepth.models.transfer import TransferFunctionModel, state_space_coefficients
 
 __all__ = [
+    "MIN_BANDWIDTH_RATIO",
     "BreakPointMargins",
     "CascadeMargins",
+    "break_point_warnings",
     "cascade_margins",
+    "cascade_warnings",
     "inner_loop",
     "outer_plant_response",
     "response_margins",
@@ -56,6 +65,10 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 Poly = NDArray[np.float64]
+
+#: The least bandwidth separation w_c,inner / w_c,outer [-] successive loop closure wants
+#: (the usual rule asks 3 to 5).
+MIN_BANDWIDTH_RATIO = 3.0
 
 
 def _plant_polynomials(A: Any, B: Any) -> tuple[Poly, Poly, Poly, Poly]:
@@ -393,3 +406,74 @@ def cascade_margins(
 
 def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) and x > 0.0 else None
+
+
+def break_point_warnings(
+    margins: BreakPointMargins,
+    gain_margin: float = COMMON_GAIN_MARGIN,
+    phase_margin: float = COMMON_PHASE_MARGIN,
+) -> tuple[str, ...]:
+    """Where the margins at a break point short of a rational loop (the pitch command) fall
+    short of the common bounds, one sentence each.
+
+    The counterpart of :func:`auvdepth.analysis.frequency.margin_warnings` for
+    :class:`BreakPointMargins`, which carry neither Ms nor a stability verdict (the verdict
+    is the loop's, at the stern plane).
+
+    Parameters
+    ----------
+    margins : BreakPointMargins
+    gain_margin : float
+        Smallest acceptable gain margin [-] (default 2).
+    phase_margin : float
+        Smallest acceptable phase margin [rad] (default 30 deg).
+
+    Returns
+    -------
+    tuple of str
+        Empty when both bounds are met (a margin within a relative 1e-9 of its bound
+        meets it).
+    """
+    slack = 1.0 - 1e-9
+    out = []
+    if margins.gain_margin < gain_margin * slack:
+        out.append(f"gain margin {margins.gain_margin:.4g} is below {gain_margin:g}")
+    if margins.phase_margin < phase_margin * slack:
+        out.append(
+            f"phase margin {margins.phase_margin_deg:.4g} deg is below "
+            f"{math.degrees(phase_margin):g} deg"
+        )
+    return tuple(out)
+
+
+def cascade_warnings(margins: CascadeMargins) -> tuple[str, ...]:
+    """Where a cascade's margins fall short of the common bounds, each named by its break
+    point, and a bandwidth separation below :data:`MIN_BANDWIDTH_RATIO`.
+
+    The stern plane and the inner loop are checked by
+    :func:`~auvdepth.analysis.frequency.margin_warnings` (gain margin 2, phase margin
+    30 deg, Ms 2; Astrom & Hagglund), the pitch command by :func:`break_point_warnings`.
+
+    Examples
+    --------
+    >>> from auvdepth.models.vehicle import load_vehicle
+    >>> from auvdepth.models.linear import build_linear_model
+    >>> model = build_linear_model(load_vehicle("remus-100"))
+    >>> g = CascadeGains(ControllerGains(kp=-0.5), ControllerGains(kp=-1.0, kd=-1.5))
+    >>> for w in cascade_warnings(cascade_margins(model, g, input_delay=0.1)):
+    ...     print(w)  # doctest: +ELLIPSIS
+    stern plane: gain margin 0.7502 is above 1/2 (a gain reduction by the factor 1.333 ...
+    stern plane: maximum sensitivity Ms 3.033 is above 2
+    pitch command: gain margin 1.57 is below 2
+    """
+    out = [f"stern plane: {w}" for w in margin_warnings(margins.stern_plane)]
+    out += [f"inner loop: {w}" for w in margin_warnings(margins.inner)]
+    if margins.pitch_command is not None:
+        out += [f"pitch command: {w}" for w in break_point_warnings(margins.pitch_command)]
+    ratio = margins.bandwidth_ratio
+    if ratio is not None and ratio < MIN_BANDWIDTH_RATIO:
+        out.append(
+            f"bandwidth separation w_c inner / w_c outer = {ratio:.3g} is below "
+            f"{MIN_BANDWIDTH_RATIO:g}: the loops interact"
+        )
+    return tuple(out)

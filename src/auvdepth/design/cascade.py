@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from auvdepth.analysis.cascade import (
+    MIN_BANDWIDTH_RATIO,
     CascadeMargins,
     cascade_margins,
     inner_loop,
@@ -291,7 +292,7 @@ def _score(m: CascadeMargins) -> tuple[bool, bool, bool, float]:
     smallest Ms)."""
     ms = m.stern_plane.max_sensitivity
     robust = bool(m.stable and ms <= _MAX_MS)
-    separated = (m.bandwidth_ratio or 0.0) >= 3.0
+    separated = (m.bandwidth_ratio or 0.0) >= MIN_BANDWIDTH_RATIO
     return (m.stable, robust, separated, m.stern_plane.delay_margin if robust else -ms)
 
 
@@ -447,10 +448,10 @@ def design_cascade(
     ]
     notes.extend(f"outer tuning: {w}" for w in tuning.warnings)
     ratio = margins.bandwidth_ratio
-    if ratio is not None and ratio < 3.0:
+    if ratio is not None and ratio < MIN_BANDWIDTH_RATIO:
         notes.append(
-            f"bandwidth separation {ratio:.3g} < 3: the loops interact; slow the outer loop "
-            "(a larger gain margin) or speed up the inner one"
+            f"bandwidth separation {ratio:.3g} < {MIN_BANDWIDTH_RATIO:g}: the loops interact; "
+            "slow the outer loop (a larger gain margin) or speed up the inner one"
         )
     ms = margins.stern_plane.max_sensitivity
     if margins.stable and ms > _MAX_MS:
