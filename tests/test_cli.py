@@ -952,6 +952,14 @@ def test_simulate_runs_the_cascade_on_a_vehicle_no_single_loop_holds(capsys):
     code, _, err = run(capsys, "simulate", "--structure", "cascade", "--gain", "1",
                        "--dead-time", "0.5")  # fmt: skip
     assert code == 2 and "needs a vehicle" in err
+    # an outer rule and its Am: the cascade's, not a fit of the vehicle (there is none)
+    code, out, err = run(capsys, "simulate", "--vehicle", "remus-100", "--rule", "paper",
+                         "--gain-margin", "4", "--t-end", "20", "--json")  # fmt: skip
+    assert code == 0, err
+    code, tuned, err = run(capsys, "tune", "--vehicle", "remus-100", "--rule", "paper",
+                           "--gain-margin", "4", "--json")  # fmt: skip
+    assert json.loads(out)["gains"] == json.loads(tuned)["gains"]
+    assert json.loads(tuned)["outer_rule"] == "paper"
 
 
 def test_simulate_takes_the_vehicles_servo(capsys):

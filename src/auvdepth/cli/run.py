@@ -94,13 +94,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         else f"full linear model of {args.vehicle} ({plant.convention} convention, "
         f"u0 = {plant.speed:g} m/s)"
     )
-    design_model: dict[str, Any] | None = None
-    if args.rule is not None or args.observer is not None:
-        design_model = design_model_from_args(args)[2]
     plant_delay = plant.dead_time if kind == "ipdt" else 0.0
     if args.dt <= args.t_end:  # (else the simulator says so)
         check_samples("the input delay / dt", plant_delay + args.extra_delay, args.dt)
     gains, notes = _controller(args, kind)
+    design_model: dict[str, Any] | None = None
+    cascade = hasattr(gains, "inner")  # its --rule is the outer loop's, on its own model
+    if (args.rule is not None and not cascade) or args.observer is not None:
+        design_model = design_model_from_args(args)[2]
     if args.saturation_deg is not None:
         saturation: float | None = math.radians(args.saturation_deg)
     elif kind == "linear":
