@@ -58,6 +58,21 @@ class CommandLine:
                 out.setdefault(where, {})[label] = value
         return out
 
+    def cascade_margins(self, *args: str) -> dict[str, list[str]]:
+        """The break-point rows ``auvdepth tune ARGS`` prints for a cascade, as printed
+        (break point -> [GM, PM [deg], DM [s], Ms, stable])."""
+        rows: dict[str, list[str]] = {}
+        inside = False
+        for line in self.out("tune", *args).splitlines():
+            if line.startswith("break point"):
+                inside = True
+            elif line.startswith("bandwidth separation"):
+                break
+            elif inside and not line.startswith("-"):
+                name, *cells = re.split(r"\s{2,}", line.strip())
+                rows[name] = cells
+        return rows
+
 
 @pytest.fixture
 def cli(capsys: pytest.CaptureFixture[str]) -> CommandLine:

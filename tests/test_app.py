@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import shlex
 import sys
 from dataclasses import replace
 
@@ -24,7 +25,8 @@ VEHICLES = [*list_presets(), "upload"]
 def test_state_round_trips_through_the_url_and_refuses_what_it_cannot_take():
     state = DesignState(plant="ipdt", rule="paper", gain_margin=2.5, phase_margin_deg=None)
     query = state.to_query()
-    assert query == "vehicle=kadam-tiwari&plant=ipdt&rule=paper&am=2.5"
+    # the structure always: its default depends on the vehicle (the cascade for remus-100)
+    assert query == "vehicle=kadam-tiwari&plant=ipdt&structure=single&rule=paper&am=2.5"
     assert state_from_query("?" + query, VEHICLES) == (state, ())
     back, messages = state_from_query("vehicle=/etc/passwd&am=-3&kp=abc&plant=ipdt&zz=1", VEHICLES)
     assert back == DesignState(plant="ipdt")  # the refused values keep their defaults
@@ -98,12 +100,12 @@ def test_the_exported_commands_print_the_numbers_of_the_page(
     assert run["metrics"] == ev.design.run.metrics.to_dict()
     assert run["plant_kind"] == plant
     assert record["design"]["step_response"]["metrics"] == run["metrics"]
-    if ev.paper is not None:  # the paper's rule beside it: auvdepth tune --rule paper
+    if ev.beside is not None:  # the paper's rule beside it: auvdepth tune --rule paper
         paper = cli.json(
             f"auvdepth tune --vehicle kadam-tiwari --rule paper --gain-margin {state.gain_margin}"
         )
-        assert paper["achieved"] == ev.paper.ipdt.to_dict()
-        assert paper["full_model"] == ev.paper.full_model.to_dict()
+        assert paper["achieved"] == ev.beside.ipdt.to_dict()
+        assert paper["full_model"] == ev.beside.full_model.to_dict()
     json.dumps(record, allow_nan=False)
 
 
@@ -188,3 +190,148 @@ def test_without_the_extra_the_command_names_it_in_one_line(cli, capsys, monkeyp
     assert main(["app", "--no-browser"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "pip install 'auvdepth[app]'" in err
+
+
+# ----------------------------------------------------------------------------- cascade
+@pytest.fixture(scope="module")
+def remus():
+    from auvdepth.app.views import plant_models
+    from auvdepth.models.vehicle import load_vehicle
+
+    return plant_models(load_vehicle("remus-100"))
+
+
+def test_the_inner_loop_defaults_are_those_of_the_cli():
+    from auvdepth.cli import build_parser
+
+    args = build_parser().parse_args(["tune"])
+    default = DesignState()
+    assert (args.inner_rule, args.inner_phase_margin_deg, args.damping, args.pitch_limit_deg) == (
+        default.inner_rule,
+        default.inner_phase_margin_deg,
+        default.damping,
+        default.pitch_limit_deg,
+    )
+    assert args.gain_margin is None and default.outer_gain_margin == "chosen"  # Am chosen
+
+
+@pytest.mark.parametrize(
+    "design",
+    [
+        {},  # the CLI's defaults: auvdepth tune --vehicle remus-100
+        {"inner_rule": "pole-placement", "damping": 0.7, "pitch_limit_deg": 12.0},
+        {"outer_gain_margin": "given", "gain_margin": 4.0, "inner_phase_margin_deg": 50.0},
+        {"rule": "paper", "outer_gain_margin": "given", "gain_margin": 6.0, "plant": "nonlinear"},
+    ],
+)
+def test_a_cascade_on_remus_gives_the_numbers_of_its_commands(cli, capsys, remus, design):
+    """REMUS 100 (no IPDT model, no single loop): the page's cascade, its margins at each
+    break point and its step are those the exported commands print."""
+    from auvdepth.app.views import design_record, evaluate, margin_columns, margin_rows
+
+    state = DesignState(vehicle="remus-100", structure="cascade", **design)
+    ev = evaluate(state, remus)
+    record = design_record(ev, "remus-100")
+    commands = record["commands"]
+    assert "--structure cascade" in commands["design"]
+    tuned = cli.json(commands["design"])
+    assert tuned == json.loads(json.dumps(ev.design.design.to_dict()))  # gains, margins, notes
+    if not design:
+        assert commands["design"] == (
+            "auvdepth tune --vehicle remus-100 --structure cascade --rule gain-margin "
+            "--inner-rule exact-margin --inner-phase-margin-deg 60 --pitch-limit-deg 15"
+        )
+        assert tuned == cli.json("auvdepth tune --vehicle remus-100")
+    # the table as auvdepth tune prints it, each break point a column
+    printed = cli.cascade_margins(*shlex.split(commands["design"])[2:])
+    columns = [heading for _, heading in margin_columns(ev)]
+    assert columns == list(printed)
+    for i, (label, cells) in enumerate(margin_rows(ev)):
+        assert [c[0] for c in cells] == [printed[h][i] for h in columns], label
+    if state.plant == "linear":
+        run = cli.json(commands["step_response"])
+        assert run["metrics"] == ev.design.run.metrics.to_dict()
+    else:  # verify --steps STEP --t-end T: the same nonlinear run (exit 1: not verified)
+        capsys.readouterr()
+        assert main([*shlex.split(commands["step_response"])[1:], "--json", "--quiet"]) == 1
+        run = json.loads(capsys.readouterr().out)
+        assert run["steps"][0]["metrics"]["nonlinear"] == ev.design.run.metrics.to_dict()
+    # beside it, the other inner rule with the same outer design
+    assert ev.beside is not None and ev.beside.design.inner_rule != state.inner_rule
+    json.dumps(record, allow_nan=False)
+
+
+def test_the_single_loop_on_remus_says_it_cannot_stabilise_it(remus):
+    from auvdepth.analysis.model import analyse_model
+    from auvdepth.app.views import evaluate
+    from auvdepth.errors import ModelError
+
+    with pytest.raises(ModelError) as refused:
+        evaluate(DesignState(vehicle="remus-100", structure="single"), remus)
+    obstacle = analyse_model("remus-100").single_loop_obstacle
+    assert obstacle and "no depth-only PD on the stern plane stabilises" in obstacle
+    assert str(refused.value).endswith(f"{obstacle}; choose the cascade")
+    assert remus.fit is None and remus.needs_cascade
+
+
+def test_a_cascade_is_not_given_free_gains_nor_the_ipdt_plant_here(remus):
+    from auvdepth.app.views import evaluate
+    from auvdepth.errors import InputError
+
+    for change, needle in ((("mode", "gains"), "free gains"), (("plant", "ipdt"), "IPDT fit")):
+        state = replace(DesignState(vehicle="remus-100", structure="cascade"), **dict([change]))
+        with pytest.raises(InputError, match=needle):
+            evaluate(state, remus)
+
+
+def test_the_cascade_figures_draw_its_loops_and_its_pitch(remus):
+    from auvdepth.app.views import bode_figure, evaluate, nyquist_figure, step_figure
+
+    ev = evaluate(DesignState(vehicle="remus-100", structure="cascade"), remus)
+    d = ev.design.design
+    fig = step_figure(ev)
+    run = ev.design.run
+    pitch = next(t for t in fig["data"] if t["name"] == "pitch, exact-margin inner loop")
+    command = next(t for t in fig["data"] if t["name"].startswith("pitch command, exact"))
+    assert pitch["yaxis"] == command["yaxis"] == "y3"
+    theta = np.degrees(np.interp(pitch["x"], run.time, run.pitch))
+    assert pitch["y"] == pytest.approx(theta.tolist(), rel=1e-5, abs=1e-9)
+    assert max(abs(y) for y in command["y"]) <= 15.0 + 1e-9  # within its limit
+    limits = {t["name"]: abs(t["y"][0]) for t in fig["data"] if "limit" in t["name"]}
+    assert limits == {
+        "travel limit ±13.6 deg": pytest.approx(13.6, abs=1e-9),
+        "pitch-command limit ±15 deg": pytest.approx(15.0, abs=1e-9),
+    }
+    bode = bode_figure(ev)
+    m = d.margins.stern_plane
+    mag = next(t for t in bode["data"] if t["name"] == "stern plane" and "yaxis" not in t)
+    # |L_a| crosses 0 dB at the gain crossover of the margins (interpolated on the drawn grid)
+    w = np.asarray(mag["x"])
+    at = np.interp(math.log(m.gain_crossover_frequency), np.log(w), mag["y"])
+    assert abs(at) < 0.02
+    assert "broken at the stern plane" in bode["layout"]["title"]["text"]
+    gm = next(t for t in bode["data"] if t["name"].startswith("GM") and "stern" in t["name"])
+    assert gm["y"][0] == pytest.approx(-20 * math.log10(m.gain_margin), rel=1e-5)
+    nyq = nyquist_figure(ev)
+    circle = next(t for t in nyq["data"] if t["name"] == "|1 + L| = 1/Ms (stern plane)")
+    assert math.hypot(circle["x"][0] + 1.0, circle["y"][0]) == pytest.approx(
+        1.0 / m.max_sensitivity, rel=1e-5
+    )
+
+
+def test_the_cascade_state_survives_the_url():
+    state = DesignState(
+        vehicle="remus-100",
+        structure="cascade",
+        inner_rule="pole-placement",
+        inner_phase_margin_deg=45.0,
+        damping=0.7,
+        pitch_limit_deg=12.5,
+        outer_gain_margin="given",
+    )
+    query = state.to_query()
+    assert "structure=cascade&" in query and "inner_rule=pole-placement" in query
+    assert state_from_query(query, VEHICLES) == (state, ())
+    back, messages = state_from_query("damping=9&pitch_limit_deg=0&inner_rule=pid", VEHICLES)
+    assert back == DesignState() and len(messages) == 3
+    assert messages[0].startswith("damping must be <= 5")

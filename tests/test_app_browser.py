@@ -2,7 +2,10 @@
 
 ``auvdepth app`` runs in a subprocess on a free loopback port; the page is loaded, the
 gain-margin slider moved with the keyboard, and the margins shown must become the ones
-``auvdepth tune`` prints for the new Am. No request may leave the machine (everything is
+``auvdepth tune`` prints for the new Am. Then REMUS 100 is chosen in the vehicle menu: the
+page takes the cascade, says why, and shows the margins at each break point that ``auvdepth
+tune --vehicle remus-100`` prints; the single loop is refused in one line, and the other
+inner-loop rule shows its own margins. No request may leave the machine (everything is
 served from the installed packages), the browser console shows no error, and the URL holds
 the design (a new page on it shows the same). Skipped, with the reason, only where no
 Chromium can be had. Every wait is bounded.
@@ -170,3 +173,78 @@ def test_moving_the_gain_margin_slider_shows_what_auvdepth_tune_prints(server, c
     assert outside == [], "requests left the machine"
     assert errors == [], "browser console errors"
     print(f"screenshot: {Path(shot)}")
+
+
+BREAK_POINTS = {
+    "stern": "stern plane (both loops closed)",
+    "inner": "inner loop alone",
+    "pitch": "pitch command (inner closed)",
+}
+
+
+def _cascade_margins(page) -> dict[str, list[str]]:
+    return {
+        row: [page.inner_text(f"#margin-{where}-{ident}") for ident in MARGIN_IDS]
+        for where, row in BREAK_POINTS.items()
+    }
+
+
+def _wait_for_text(page, selector: str, want: str) -> None:
+    page.wait_for_function(
+        "([s, want]) => document.querySelector(s)?.innerText === want", arg=[selector, want]
+    )
+
+
+def test_remus_100_takes_the_cascade_and_shows_the_margins_auvdepth_tune_prints(server, cli):
+    printed = cli.cascade_margins("--vehicle", "remus-100")  # the CLI's --structure auto
+    pole = cli.cascade_margins("--vehicle", "remus-100", "--inner-rule", "pole-placement")
+    assert printed != pole
+    outside, errors = [], []
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, timeout=PAGE_TIMEOUT_MS)
+        try:
+            page = browser.new_page(viewport={"width": 1500, "height": 1800})
+            page.set_default_timeout(PAGE_TIMEOUT_MS)
+            page.on(
+                "request",
+                lambda r: (
+                    outside.append(r.url)
+                    if urlsplit(r.url).hostname not in ("127.0.0.1", "localhost", "::1")
+                    and not r.url.startswith(("data:", "blob:"))
+                    else None
+                ),
+            )
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(server + "?vehicle=kadam-tiwari")
+            page.wait_for_selector("#margin-ipdt-gain-margin")
+
+            # REMUS 100 from the vehicle menu: the cascade, and the note why
+            page.click("#vehicle")
+            page.get_by_role("option", name="remus-100", exact=True).click()
+            _wait_for_text(page, "#margin-stern-gain-margin", printed[BREAK_POINTS["stern"]][0])
+            assert _cascade_margins(page) == printed
+            assert "structure=cascade" in page.url
+            note = page.inner_text("#structure-note")
+            assert "open-loop unstable" in note and "no depth-only PD" in note
+            assert "--structure cascade" in page.inner_text("#commands-text")
+
+            # the single loop: one line saying why not
+            page.click("#structure >> text=single depth loop")
+            page.wait_for_function(
+                "document.querySelector('#error')?.innerText.includes('choose the cascade')"
+            )
+            assert "no depth-only PD on the stern plane stabilises" in page.inner_text("#error")
+            assert page.inner_text("#status").startswith("not computed")
+
+            # back to the cascade, then the other inner-loop rule
+            page.click("#structure >> text=cascade")
+            _wait_for_text(page, "#error", "")
+            page.click("#inner-rule >> text=pole-placement")
+            _wait_for_text(page, "#margin-stern-gain-margin", pole[BREAK_POINTS["stern"]][0])
+            assert _cascade_margins(page) == pole
+            assert "inner_rule=pole-placement" in page.url
+        finally:
+            browser.close()
+    assert outside == [], "requests left the machine"
+    assert errors == [], "browser console errors"

@@ -70,7 +70,8 @@ def test_the_slider_callback_shows_the_margins_auvdepth_tune_prints(cli, capsys,
 def test_an_infeasible_specification_is_one_line_on_the_page(cli, capsys, tuner):
     values = tuner.control_values(DesignState(gain_margin=2.0, phase_margin_deg=10.0))
     out = tuner.update_views(None, *values)
-    assert all(x is dash.no_update for x in out[:-1])
+    assert out[0].startswith("not computed") and out[-2] == ""  # status, structure note
+    assert all(x is dash.no_update for x in out[1:-2])  # the last design's views stay
     assert main(["tune", "--rule", "gain-margin", "--gain-margin", "2", "--phase-margin-deg", "10",
                  "--vehicle", "kadam-tiwari"]) == 2  # fmt: skip
     err = capsys.readouterr().err
@@ -88,7 +89,7 @@ def test_the_url_sets_the_controls_and_the_controls_set_the_url(tuner):
     moved[6] = 3.5  # the gain-margin slider
     out = tuner.sync_url("gain-margin", "?am=3&plant=ipdt&pm_deg=45", *moved)
     assert all(x is dash.no_update for x in out[:-2])
-    assert out[-2] == "?vehicle=kadam-tiwari&plant=ipdt&am=3.5&pm_deg=45"
+    assert out[-2] == "?vehicle=kadam-tiwari&plant=ipdt&structure=single&am=3.5&pm_deg=45"
     moved[6] = 2.0500000000000003  # a slider's binary noise is rounded away
     assert tuner.state(moved)[0].gain_margin == 2.05
     out = tuner.sync_url("url", "?am=oops", *moved)
@@ -96,25 +97,26 @@ def test_the_url_sets_the_controls_and_the_controls_set_the_url(tuner):
 
 
 def test_controls_that_cannot_apply_are_disabled(tuner):
-    # rule, PM switch, PM, kp, ki, kd
-    assert tuner.enable_controls("rule", "gain-margin", ["on"]) == [
-        False,
-        False,
-        False,
-        True,
-        True,
-        True,
+    # rule, PM switch, PM, kp, ki, kd; then Am, 'Am chosen', IPDT plant, free gains; then
+    # the inner rule, the inner PM, the damping and the pitch limit
+    single = [False, True, False, False, True, True, True, True]  # (the Am slider onwards)
+    enabled = tuner.enable_controls
+    assert enabled("rule", "gain-margin", ["on"]) == [False, False, False, True, True, True,
+                                                      *single]  # fmt: skip
+    assert enabled("rule", "gain-margin", []) == [False, False, True, True, True, True, *single]
+    assert enabled("rule", "paper", ["on"]) == [False, True, True, True, True, True, *single]
+    assert enabled("gains", "paper", []) == [True, True, True, False, False, False, *single]
+    # the cascade: no IPDT plant, no free gains, the inner rule's own option only; the Am
+    # slider only where the design does not choose Am
+    assert enabled("rule", "gain-margin", [], "cascade", "exact-margin", ["on"])[6:] == [
+        *[True, False, True, True],
+        *[False, False, True, False],
     ]
-    assert tuner.enable_controls("rule", "gain-margin", []) == [
-        False,
-        False,
-        True,
-        True,
-        True,
-        True,
+    assert enabled("rule", "gain-margin", [], "cascade", "pole-placement", [])[6:] == [
+        *[False, False, True, True],
+        *[False, True, False, False],
     ]
-    assert tuner.enable_controls("rule", "paper", ["on"]) == [False, True, True, True, True, True]
-    assert tuner.enable_controls("gains", "paper", []) == [True, True, True, False, False, False]
+    assert enabled("rule", "simc-pi", [], "cascade", "exact-margin", [])[6:8] == [True, True]
 
 
 def test_an_uploaded_file_is_checked_as_the_cli_checks_a_vehicle_file(
@@ -230,3 +232,95 @@ def test_help_names_every_flag_and_does_not_import_the_framework():
     assert out.stdout.rstrip().endswith("[]")
     for flag in ("--vehicle", "--port", "--no-browser"):
         assert flag in out.stdout
+
+
+# ----------------------------------------------------------------------------- cascade
+MARGIN_IDS = ("gain-margin", "phase-margin", "delay-margin", "ms", "stable")
+BREAK_POINTS = {
+    "stern": "stern plane (both loops closed)",
+    "inner": "inner loop alone",
+    "pitch": "pitch command (inner closed)",
+}
+
+
+def test_remus_loads_with_the_cascade_and_shows_the_margins_auvdepth_tune_prints(
+    cli, capsys, tuner
+):
+    out = tuner.sync_url(None, "?vehicle=remus-100", *tuner.control_values(tuner.default))
+    state, _ = tuner.state(out[:-2])
+    assert state.structure == "cascade"  # as auvdepth tune --structure auto
+    out = tuner.update_views(None, *out[:-2])
+    assert out[-1] == ""
+    note = out[-2]
+    assert "open-loop unstable" in note and note.endswith("; using the cascade")
+    printed = cli.cascade_margins("--vehicle", "remus-100")  # the CLI's own choice
+    shown = _cells(out[1])
+    for where, row in BREAK_POINTS.items():
+        assert [shown[f"margin-{where}-{i}"] for i in MARGIN_IDS] == printed[row], where
+    commands = str(out[7].children)
+    assert "auvdepth tune --vehicle remus-100 --structure cascade --rule gain-margin " in commands
+    # the warnings: the stern plane's lower gain margin 0.636 (a reduction by 1.57 < 2)
+    assert "stern plane: gain margin 0.636 is above 1/2" in str(out[2])
+
+
+def test_single_on_remus_is_a_message_and_the_vehicle_sets_the_structure(tuner):
+    cascade = tuner.sync_url(None, "?vehicle=remus-100", *tuner.control_values(tuner.default))
+    values = list(cascade[:-2])
+    values[3] = "single"  # the structure control
+    out = tuner.sync_url("structure", None, *values)
+    assert all(x is dash.no_update for x in out[:-2]) and "structure=single" in out[-2]
+    out = tuner.update_views(None, *values)
+    assert out[0].startswith("not computed") and out[-2] == ""
+    assert (
+        "the single depth loop cannot be designed here: remus-100: the depth plane is "
+        in (out[-1])
+    )
+    assert out[-1].endswith("which no depth-only PD on the stern plane stabilises; choose "
+                             "the cascade")  # fmt: skip
+    # the URL keeps the choice; a change of vehicle takes the vehicle's structure
+    again = tuner.sync_url("url", "?vehicle=remus-100&structure=single", *values)
+    assert tuner.state(again[:-2])[0].structure == "single"
+    values[0] = "kadam-tiwari"
+    out = tuner.sync_url("vehicle", None, *values)
+    assert tuner.state(out[:-2])[0].structure == "single" and "structure=single" in out[-2]
+    values = list(out[:-2])
+    values[0], values[2] = "remus-100", "ipdt"  # and the IPDT plant, which it lacks
+    out = tuner.sync_url("vehicle", None, *values)
+    moved, _ = tuner.state(out[:-2])
+    assert (moved.structure, moved.plant) == ("cascade", "linear")
+    assert out[-2].startswith("?vehicle=remus-100&structure=cascade")
+
+
+def test_export_json_of_a_cascade_carries_its_design_and_commands(tuner):
+    state = DesignState(vehicle="remus-100", structure="cascade", inner_rule="pole-placement")
+    record = json.loads(tuner.export_json(None, *tuner.control_values(state))["content"])
+    assert record["structure"] == "cascade" and record["ipdt_fit"] is None
+    assert record["state"]["inner_rule"] == "pole-placement"
+    assert record["design"]["cascade"]["inner_rule"] == "pole-placement"
+    assert record["other_inner_rule"]["cascade"]["inner_rule"] == "exact-margin"
+    assert record["commands"]["design"].endswith(
+        "--structure cascade --rule gain-margin --inner-rule pole-placement --damping 0.8 "
+        "--pitch-limit-deg 15"
+    )
+    assert "open-loop unstable" in record["notes"][0]
+
+
+@pytest.mark.slow
+def test_the_buttons_verify_and_study_the_cascade_as_the_cli_does(cli, capsys, tuner):
+    values = tuner.control_values(DesignState(vehicle="remus-100", structure="cascade"))
+    progress, text = _frames(tuner.verify(None, *values))[-1]
+    assert progress == 1
+    capsys.readouterr()
+    assert main(["verify", "--vehicle", "remus-100", "--quiet"]) == 1  # not verified
+    printed = capsys.readouterr().out.splitlines()
+    assert text.splitlines()[-len(printed) :] == printed
+    frames = _frames(tuner.robustness(200, 20, None, *values))
+    assert frames[-1][0] == 1
+    study = cli.out(
+        *("robustness", "--vehicle", "remus-100", "--samples", "200", "--chunk-size", "100")
+    )
+
+    def table(text: str) -> list[str]:  # all but the run time
+        return [ln for ln in text.splitlines() if not ln.startswith("ran on")]
+
+    assert table(frames[-1][1]) == table(study)

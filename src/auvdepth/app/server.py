@@ -19,7 +19,9 @@ import os
 import socket
 import time
 from collections.abc import AsyncIterator, Callable, Sequence
+from dataclasses import replace
 from typing import Any
+from urllib.parse import parse_qsl
 
 import dash
 from dash import Dash, Input, Output, State, dcc, html
@@ -27,29 +29,33 @@ from werkzeug.serving import make_server
 
 from auvdepth.app.state import (
     PLANTS,
+    STRUCTURES,
     DesignState,
-    cli_commands,
     rule_specification,
     state_from_query,
 )
 from auvdepth.app.views import (
+    Cascade,
     Evaluation,
     PlantModels,
     bode_figure,
     comparison_rows,
     design_record,
+    equivalent_commands,
     evaluate,
+    margin_columns,
     margin_rows,
     nyquist_figure,
     plant_models,
     step_figure,
 )
+from auvdepth.design.cascade import INNER_RULES
 from auvdepth.design.rules import RULES, rule_names
 from auvdepth.errors import AuvdepthError, InputError, VehicleFileError
 from auvdepth.models.vehicle import CONVENTIONS, Vehicle, list_presets, load_vehicle, parse_vehicle
 from auvdepth.report.robustness import format_robustness
 from auvdepth.studies.robustness import robustness_study
-from auvdepth.studies.verify import run_verification
+from auvdepth.studies.verify import run_cascade_verification, run_verification
 from auvdepth.textformat import dumps, fmt
 
 __all__ = ["CONTROLS", "MAX_ROBUSTNESS_SAMPLES", "UPLOAD", "Tuner", "serve"]
@@ -76,6 +82,11 @@ CONTROLS: tuple[tuple[str, str], ...] = (
     ("kd", "value"),
     ("step", "value"),
     ("t-end", "value"),
+    ("inner-rule", "value"),
+    ("inner-phase-margin", "value"),
+    ("damping", "value"),
+    ("pitch-limit", "value"),
+    ("am-chosen", "value"),
 )
 _FIELDS = (
     "vehicle",
@@ -92,9 +103,24 @@ _FIELDS = (
     "kd",
     "step",
     "t_end",
+    "inner_rule",
+    "inner_pm_deg",
+    "damping",
+    "pitch_limit_deg",
+    "outer_am",
 )
 #: The phase margin the control shows when none is specified [deg].
 _PM_SHOWN = 60.0
+_PLANT_OPTIONS = [{"label": f" {text}", "value": k} for k, text in PLANTS.items()]
+_MODE_OPTIONS = [
+    {"label": " tuning rule", "value": "rule"},
+    {"label": " free gains", "value": "gains"},
+]
+_INNER_OPTIONS = [{"label": f" {k}: {text}", "value": k} for k, text in INNER_RULES.items()]
+_AM_CHOSEN = {
+    "label": " cascade: Am chosen by the design (2, 3, 4, 5, 6 or 8, the best ranked)",
+    "value": "on",
+}
 _FLAG = {"backgroundColor": "#f8d7da", "color": "#721c24"}
 _MONO = {"fontFamily": "monospace", "whiteSpace": "pre-wrap", "fontSize": "12px"}
 
@@ -143,7 +169,7 @@ class Tuner:
         self.presets = list_presets()
         self.start = vehicle
         self.vehicles = [*self.presets, *([] if vehicle in self.presets else [vehicle]), UPLOAD]
-        self.default = DesignState(vehicle=vehicle)
+        self.default = self.auto_structure(DesignState(vehicle=vehicle), None)
 
     # ----------------------------------------------------------------------- the state
     def state(self, values: Sequence[Any]) -> tuple[DesignState, tuple[str, ...]]:
@@ -157,7 +183,9 @@ class Tuner:
                 continue
             if name == "pm_deg" and not pm_on:
                 continue
-            if name in ("am", "pm_deg") and isinstance(value, (int, float)):
+            if name == "outer_am":
+                value = "chosen" if value else "given"
+            if name in ("am", "pm_deg", "inner_pm_deg") and isinstance(value, (int, float)):
                 # a slider's steps carry binary noise (2.0500000000000003): 12 digits
                 value = f"{value:.12g}"
             query[name] = None if value is None or value == "" else str(value)
@@ -181,7 +209,27 @@ class Tuner:
             state.kd,
             state.step,
             state.t_end,
+            state.inner_rule,
+            state.inner_phase_margin_deg,
+            state.damping,
+            state.pitch_limit_deg,
+            ["on"] if state.outer_gain_margin == "chosen" else [],
         ]
+
+    def auto_structure(
+        self, state: DesignState, upload: dict[str, str] | None, only_cascade: bool = False
+    ) -> DesignState:
+        """``state`` with the structure ``--structure auto`` chooses for its vehicle: the
+        cascade where no single loop stabilises it, else (unless ``only_cascade``) the
+        single loop; then a plant and a controller the structure takes (the cascade has
+        no IPDT plant and no free gains here)."""
+        try:
+            needs = self.models(state, upload).needs_cascade
+        except AuvdepthError:
+            needs = False  # (update_views says why)
+        if needs or not only_cascade:
+            state = replace(state, structure="cascade" if needs else "single")
+        return _for_structure(state)
 
     def vehicle_argument(self, state: DesignState, upload: dict[str, str] | None) -> str:
         """What ``--vehicle`` is given in the equivalent commands."""
@@ -208,67 +256,100 @@ class Tuner:
         return evaluate(state, self.models(state, upload))
 
     # ----------------------------------------------------------------------- callbacks
-    def sync_url(self, triggered: str | None, search: str | None, *values: Any) -> list[Any]:
+    def sync_url(
+        self,
+        triggered: str | None,
+        search: str | None,
+        *values: Any,
+        upload: dict[str, str] | None = None,
+    ) -> list[Any]:
         """Keep the URL and the controls in step.
 
         On page load or navigation (``triggered`` None or ``'url'``) the controls take the
-        URL's state; when a control moves, the URL takes the controls' state. Returns the
-        control values, the URL query and the messages about refused URL values
+        URL's state; when a control moves, the URL takes the controls' state. A URL without
+        a structure, and a change of vehicle, take the structure ``auvdepth tune
+        --structure auto`` chooses (the cascade for a vehicle no single loop stabilises);
+        a change of convention takes the cascade where it is needed. Returns the control
+        values, the URL query and the messages about refused URL values
         (``dash.no_update`` where nothing changes).
         """
-        keep = [dash.no_update] * len(CONTROLS)
         if triggered in (None, "url"):
-            state, messages = state_from_query(search or "", self.vehicles, self.default)
+            query = search or ""
+            state, messages = state_from_query(query, self.vehicles, self.default)
+            if "structure" in dict(parse_qsl(query.removeprefix("?"))):
+                state = _for_structure(state)
+            else:
+                state = self.auto_structure(state, upload)
             return [*self.control_values(state), dash.no_update, _message_list(messages, "")]
         state, messages = self.state(values)
-        return [*keep, "?" + state.to_query(), _message_list(messages, "")]
+        if triggered in ("vehicle", "convention"):
+            fixed = self.auto_structure(state, upload, only_cascade=triggered == "convention")
+        else:
+            fixed = _for_structure(state)
+        keep = [dash.no_update] * len(CONTROLS)
+        controls = keep if fixed == state else self.control_values(fixed)
+        return [*controls, "?" + fixed.to_query(), _message_list(messages, "")]
 
     def update_views(self, upload: dict[str, str] | None, *values: Any) -> list[Any]:
         """The slider callback: margins, warnings, figures, comparison and commands.
 
         Returns, in order: the status line, the margins table, the warnings, the step,
-        Bode and Nyquist figures, the comparison table, the commands and the error line
-        (``dash.no_update`` for the views when the design cannot be computed; the error
-        line says why).
+        Bode and Nyquist figures, the comparison table, the commands, the note on the
+        structure and the error line (``dash.no_update`` for the views when the design
+        cannot be computed; the status line says so and the error line why).
         """
         start = time.perf_counter()
         state, _ = self.state(values)
         try:
             ev = self.evaluation(state, upload)
-            commands = cli_commands(
-                state,
-                self.vehicle_argument(state, upload),
-                ev.models.fit.gain,
-                ev.models.fit.dead_time,
-                math.degrees(ev.travel_limit),
-            )
             views = [
                 _margins_table(ev),
-                _message_list(ev.warnings()),
+                _message_list([*ev.warnings(), *ev.notes]),
                 step_figure(ev),
                 bode_figure(ev),
                 nyquist_figure(ev),
                 _comparison_table(ev),
-                _commands(commands),
+                _commands(equivalent_commands(ev, self.vehicle_argument(state, upload))),
+                ev.structure_note(),
             ]
         except AuvdepthError as exc:
-            return [dash.no_update] + [dash.no_update] * 7 + [str(exc)]
-        fit = ev.models.fit
-        status = (
-            f"{ev.models.vehicle.name}, {ev.models.convention} convention: IPDT fit "
-            f"K = {fmt(fit.gain)} m/(s rad), d = {fmt(fit.dead_time)} s (ramp asymptote); "
-            f"gains kp = {fmt(ev.design.gains.kp)}, ki = {fmt(ev.design.gains.ki)}, "
-            f"kd = {fmt(ev.design.gains.kd)}; computed in "
-            f"{1e3 * (time.perf_counter() - start):.0f} ms"
-        )
-        return [status, *views, ""]
+            status = "not computed, for the reason below (the views show the last design computed)"
+            return [status] + [dash.no_update] * 7 + ["", str(exc)]
+        ms = f"computed in {1e3 * (time.perf_counter() - start):.0f} ms"
+        return [f"{_status(ev)}; {ms}", *views, ""]
 
-    def enable_controls(self, mode: str, rule: str, pm_on: Sequence[str]) -> list[bool]:
-        """``disabled`` of the rule, Am, PM switch, PM and the three gain controls."""
+    def enable_controls(
+        self,
+        mode: str,
+        rule: str,
+        pm_on: Sequence[str],
+        structure: str = "single",
+        inner_rule: str = "exact-margin",
+        am_chosen: Sequence[str] = ("on",),
+    ) -> list[bool]:
+        """``disabled`` of the rule, Am, PM switch, PM and the three gain controls, then of
+        the Am slider, the switch 'Am chosen by the design', the IPDT plant and the free
+        gains (neither for the cascade), the inner rule, its phase margin, the damping and
+        the pitch limit (the cascade's)."""
         takes = RULES[rule].parameters if rule in RULES else ()
-        by_rule = mode == "rule"
+        cascade = structure == "cascade"
+        by_rule = mode == "rule" or cascade
         no_pm = not by_rule or "phase_margin" not in takes
-        return [not by_rule, no_pm, no_pm or not pm_on, *([by_rule] * 3)]
+        no_am = cascade and ("gain_margin" not in takes or bool(am_chosen))
+        return [
+            not by_rule,
+            no_pm,
+            no_pm or not pm_on,
+            *([by_rule] * 3),
+            no_am,
+            not cascade or "gain_margin" not in takes,
+            cascade,
+            cascade,
+            not cascade,
+            not cascade or inner_rule != "exact-margin",
+            not cascade or inner_rule != "pole-placement",
+            not cascade,
+        ]
 
     def upload(self, contents: str | None, name: str | None) -> list[Any]:
         """Check an uploaded vehicle file as the CLI checks a vehicle file.
@@ -306,30 +387,43 @@ class Tuner:
         """Run the nonlinear verification of the design, streaming its stages.
 
         Yields [progress value (None while running: an indeterminate bar), log text]. The
-        verification tunes by the state's rule on the IPDT fit of the vehicle alone (as the
-        page does: ``auvdepth verify --no-actuator-in-fit``).
+        single loop's verification tunes by the state's rule on the IPDT fit of the vehicle
+        alone (as the page does: ``auvdepth verify --no-actuator-in-fit``); a cascade's
+        verifies the page's design (``auvdepth verify --structure cascade``).
         """
         state, _ = self.state(values)
-        if state.mode != "rule":
+        cascade = state.structure == "cascade"
+        if state.mode != "rule" and not cascade:
             yield [0, "the verification tunes by a rule: choose 'tuning rule' above"]
             return
         lines: list[str] = []
         try:
             vehicle = self.vehicle(state, upload) or load_vehicle(state.vehicle)
+            ev = self.evaluation(state, upload) if cascade else None
         except AuvdepthError as exc:
             yield [0, str(exc)]
             return
         spec = rule_specification(state)
-        job = functools.partial(
-            run_verification,
-            vehicle,
-            state.rule,
-            convention=state.convention,
-            gain_margin=spec.get("gain_margin"),
-            phase_margin=spec.get("phase_margin"),
-            include_actuator_in_fit=False,
-            progress=lines.append,
-        )
+        job: Callable[[], Any]
+        if ev is not None and isinstance(ev.design, Cascade):
+            job = functools.partial(
+                run_cascade_verification,
+                vehicle,
+                ev.design.design,
+                convention=state.convention,
+                progress=lines.append,
+            )
+        else:
+            job = functools.partial(
+                run_verification,
+                vehicle,
+                state.rule,
+                convention=state.convention,
+                gain_margin=spec.get("gain_margin"),
+                phase_margin=spec.get("phase_margin"),
+                include_actuator_in_fit=False,
+                progress=lines.append,
+            )
         async for frame in _stream(job, lambda: [None, "\n".join(lines)]):
             if isinstance(frame, BaseException):
                 yield [0, "\n".join([*lines, f"error: {frame}"])]
@@ -347,7 +441,8 @@ class Tuner:
 
         Yields [progress in 0..1, text]. A rule without a phase-margin specification is
         studied as ``auvdepth robustness --rule`` does; free gains, or a phase margin, are
-        studied as given gains.
+        studied as given gains, and so is a cascade (as ``auvdepth robustness --structure
+        cascade`` studies its design).
         """
         state, _ = self.state(values)
         done = [0, 1]
@@ -359,7 +454,11 @@ class Tuner:
         except (AuvdepthError, TypeError, ValueError) as exc:
             yield [0, str(exc)]
             return
-        by_rule = state.mode == "rule" and "phase_margin" not in rule_specification(state)
+        by_rule = (
+            state.structure == "single"
+            and state.mode == "rule"
+            and "phase_margin" not in rule_specification(state)
+        )
         design: dict[str, Any] = (
             {"rule": state.rule, "gain_margin": rule_specification(state).get("gain_margin")}
             if by_rule
@@ -409,8 +508,10 @@ class Tuner:
                 html.H2("auvdepth: depth-autopilot tuner", style={"margin": "4px 0"}),
                 html.P(
                     "PD depth autopilot of an AUV tuned on the IPDT fit K e^(-ds)/s (Kadam & "
-                    "Tiwari, eqs. (18)-(21)); margins with the exact delay, no Padé "
-                    "approximation. The address bar holds the design: copy it to share it.",
+                    "Tiwari, eqs. (18)-(21)), or a cascade of a depth loop over an inner pitch "
+                    "loop by successive loop closure (Prestero 2001, sec. 9; Fossen 2021, sec. "
+                    "16.3); margins with the exact delay, no Padé approximation. The address "
+                    "bar holds the design: copy it to share it.",
                     style={"margin": "0 0 8px 0"},
                 ),
                 html.Div(id="url-messages", style={"color": "#856404"}),
@@ -446,38 +547,25 @@ class Tuner:
                 clearable=False,
             ),
             _label("plant of the step response"),
-            dcc.RadioItems(
-                id="plant",
-                options=[{"label": f" {text}", "value": k} for k, text in PLANTS.items()],
-                value=d.plant,
-            ),
+            dcc.RadioItems(id="plant", options=_PLANT_OPTIONS, value=d.plant),
             _label("structure"),
             dcc.RadioItems(
                 id="structure",
-                options=[
-                    {"label": " single depth loop (eq. 19)", "value": "single"},
-                    {
-                        "label": " cascade with an inner pitch loop (not available yet)",
-                        "value": "cascade",
-                        "disabled": True,
-                    },
-                ],
-                value="single",
+                options=[{"label": f" {text}", "value": k} for k, text in STRUCTURES.items()],
+                value=d.structure,
             ),
-            _label("controller"),
-            dcc.RadioItems(
-                id="mode",
-                options=[
-                    {"label": " tuning rule", "value": "rule"},
-                    {"label": " free gains", "value": "gains"},
-                ],
-                value=d.mode,
-                inline=True,
-            ),
+            html.Div(id="structure-note", style={"fontSize": "12px", "color": "#856404"}),
+            _label("controller (a cascade: its outer loop)"),
+            dcc.RadioItems(id="mode", options=_MODE_OPTIONS, value=d.mode, inline=True),
             dcc.Dropdown(id="rule", options=rules, value=d.rule, clearable=False),
             _label("gain margin Am [-] (also the paper's rule beside it)"),
             dcc.Slider(
                 id="gain-margin", min=1.0, max=5.0, step=0.05, value=d.gain_margin, marks=None
+            ),
+            dcc.Checklist(
+                id="am-chosen",
+                options=[_AM_CHOSEN],
+                value=["on"] if d.outer_gain_margin == "chosen" else [],
             ),
             dcc.Checklist(
                 id="pm-on",
@@ -486,6 +574,25 @@ class Tuner:
             ),
             dcc.Slider(
                 id="phase-margin", min=10.0, max=89.0, step=1.0, value=_PM_SHOWN, marks=None
+            ),
+            _label("cascade: the inner pitch loop's rule"),
+            dcc.RadioItems(id="inner-rule", options=_INNER_OPTIONS, value=d.inner_rule),
+            _label("inner phase margin [deg] (exact-margin)"),
+            dcc.Slider(
+                id="inner-phase-margin",
+                min=10.0,
+                max=89.0,
+                step=1.0,
+                value=d.inner_phase_margin_deg,
+                marks=None,
+            ),
+            _label("damping [-] (pole-placement), pitch-command limit [deg]"),
+            html.Div(
+                [
+                    _number_input("damping", d.damping, 0.05),
+                    _number_input("pitch-limit", d.pitch_limit_deg, 1),
+                ],
+                style={"display": "flex", "gap": "4px"},
             ),
             _label("free gains kp [rad/m], ki [rad/(m s)], kd [rad s/m]"),
             html.Div(
@@ -567,7 +674,10 @@ class Tuner:
                     html.Div(_graph("nyquist-figure"), style={"flex": "1 1 40%"}),
                     html.Div(
                         [
-                            html.H4("The paper's rule beside the design"),
+                            html.H4(
+                                "Beside the design: the paper's rule (single loop) or the "
+                                "other inner-loop rule (cascade)"
+                            ),
                             html.Div(id="comparison"),
                         ],
                         style={"flex": "1 1 60%"},
@@ -601,9 +711,11 @@ class Tuner:
             Output("url-messages", "children"),
             Input("url", "search"),
             *controls,
+            State("upload-store", "data"),
         )
         def sync_url(search: str | None, *values: Any) -> list[Any]:
-            return self.sync_url(dash.ctx.triggered_id, search, *values)
+            *control_values, upload = values
+            return self.sync_url(dash.ctx.triggered_id, search, *control_values, upload=upload)
 
         app.callback(
             Output("status", "children"),
@@ -614,6 +726,7 @@ class Tuner:
             Output("nyquist-figure", "figure"),
             Output("comparison", "children"),
             Output("commands", "children"),
+            Output("structure-note", "children"),
             Output("error", "children"),
             Input("upload-store", "data"),
             *controls,
@@ -625,9 +738,20 @@ class Tuner:
             Output("kp", "disabled"),
             Output("ki", "disabled"),
             Output("kd", "disabled"),
+            Output("gain-margin", "disabled"),
+            Output("am-chosen", "options"),
+            Output("plant", "options"),
+            Output("mode", "options"),
+            Output("inner-rule", "options"),
+            Output("inner-phase-margin", "disabled"),
+            Output("damping", "disabled"),
+            Output("pitch-limit", "disabled"),
             Input("mode", "value"),
             Input("rule", "value"),
             Input("pm-on", "value"),
+            Input("structure", "value"),
+            Input("inner-rule", "value"),
+            Input("am-chosen", "value"),
         )(self._enable)
         app.callback(
             Output("upload-store", "data"),
@@ -675,19 +799,57 @@ class Tuner:
 
         return app
 
-    def _enable(self, mode: str, rule: str, pm_on: Sequence[str]) -> list[Any]:
-        rule_off, pm_switch_off, pm_off, *gains_off = self.enable_controls(mode, rule, pm_on)
-        option = {"label": " specify the phase margin [deg]", "value": "on"}
-        return [rule_off, [{**option, "disabled": pm_switch_off}], pm_off, *gains_off]
+    def _enable(self, *values: Any) -> list[Any]:
+        off = self.enable_controls(*values)
+        pm_option = {"label": " specify the phase margin [deg]", "value": "on"}
+        return [
+            off[0],
+            [{**pm_option, "disabled": off[1]}],
+            *off[2:7],
+            [{**_AM_CHOSEN, "disabled": off[7]}],
+            [{**o, "disabled": off[8] and o["value"] == "ipdt"} for o in _PLANT_OPTIONS],
+            [{**o, "disabled": off[9] and o["value"] == "gains"} for o in _MODE_OPTIONS],
+            [{**o, "disabled": off[10]} for o in _INNER_OPTIONS],
+            *off[11:],
+        ]
 
     def warm_up(self) -> None:
         """Evaluate the starting design once (this compiles or loads the simulation loop), so
         that the first slider move is as fast as the others."""
         try:
             self.evaluation(self.default, None)
-            self.evaluation(DesignState(vehicle=self.start, plant="nonlinear"), None)
+            self.evaluation(replace(self.default, plant="nonlinear"), None)
         except AuvdepthError:
             pass  # the page says why
+
+
+def _for_structure(state: DesignState) -> DesignState:
+    """``state`` with a plant and a controller its structure takes: the cascade feeds back
+    the pitch, which the IPDT plant lacks, and takes its gains from its rules here."""
+    if state.structure != "cascade":
+        return state
+    return replace(state, plant="linear" if state.plant == "ipdt" else state.plant, mode="rule")
+
+
+def _status(ev: Evaluation) -> str:
+    """The status line: the vehicle, the model and the gains."""
+    where = f"{ev.models.vehicle.name}, {ev.models.convention} convention"
+    d = ev.design
+    if isinstance(d, Cascade):
+        g, k = d.gains, d.design.outer_model
+        return (
+            f"{where}: cascade, outer plant (inner loop closed) IPDT K = "
+            f"{fmt(d.design.outer_sign * k.gain)} m/(s rad), d = {fmt(k.dead_time)} s; outer "
+            f"kp = {fmt(g.outer.kp)}, ki = {fmt(g.outer.ki)}, kd = {fmt(g.outer.kd)}; inner "
+            f"kp = {fmt(g.inner.kp)}, ki = {fmt(g.inner.ki)}, kd = {fmt(g.inner.kd)} (on q)"
+        )
+    fit = ev.models.fit
+    assert fit is not None  # (a single loop has one)
+    return (
+        f"{where}: IPDT fit K = {fmt(fit.gain)} m/(s rad), d = {fmt(fit.dead_time)} s (ramp "
+        f"asymptote); gains kp = {fmt(d.gains.kp)}, ki = {fmt(d.gains.ki)}, "
+        f"kd = {fmt(d.gains.kd)}"
+    )
 
 
 def _count(samples: Any) -> int:
@@ -737,9 +899,10 @@ def _message_list(messages: Sequence[str], none: str = "none") -> Any:
 
 
 def _margins_table(ev: Evaluation) -> html.Table:
-    head = html.Tr(
-        [html.Th(h, style=_CELL) for h in ("quantity", "IPDT fit", "full linear model")]
-    )
+    """The margins, a cell ``margin-{column}-{row}`` each (columns of
+    :func:`~auvdepth.app.views.margin_columns`)."""
+    columns = margin_columns(ev)
+    head = html.Tr([html.Th(h, style=_CELL) for h in ("quantity", *(h for _, h in columns))])
     body = []
     for (label, cells), field in zip(
         margin_rows(ev),
@@ -750,7 +913,7 @@ def _margins_table(ev: Evaluation) -> html.Table:
             html.Td(
                 text, id=f"margin-{where}-{field}", style={**_CELL, **(_FLAG if flagged else {})}
             )
-            for (text, flagged), where in zip(cells, ("ipdt", "full"), strict=True)
+            for (text, flagged), (where, _) in zip(cells, columns, strict=True)
         ]
         body.append(html.Tr([html.Td(label, style=_CELL), *tds]))
     return html.Table([html.Thead(head), html.Tbody(body)], id="margins-table", style=_TABLE)

@@ -1,7 +1,8 @@
 """A design as the tuner's page holds it: the choices, their URL query and the CLI commands.
 
 :class:`DesignState` is what the controls of the page set (vehicle, convention, plant,
-structure, rule and specification or free gains, step and duration). It round-trips through
+structure, rule and specification or free gains, the cascade's inner loop, step and
+duration). It round-trips through
 the page's URL query (:meth:`DesignState.to_query`, :func:`state_from_query`), so a design
 can be shared as a link, and it writes the ``auvdepth`` commands that compute the same
 numbers (:func:`cli_commands`). Angles are in degrees here, as at every edge of the package
@@ -18,6 +19,7 @@ from typing import Any, Literal
 from urllib.parse import parse_qsl, urlencode
 
 from auvdepth import validation as v
+from auvdepth.design.cascade import INNER_RULES
 from auvdepth.design.rules import RULES, rule_names
 from auvdepth.errors import AuvdepthError
 from auvdepth.models.vehicle import CONVENTIONS
@@ -26,6 +28,7 @@ __all__ = [
     "PLANTS",
     "STRUCTURES",
     "DesignState",
+    "cascade_specification",
     "cli_commands",
     "rule_specification",
     "state_from_query",
@@ -39,12 +42,18 @@ PLANTS: dict[str, str] = {
     "nonlinear": "nonlinear vehicle",
 }
 
-#: Loop structures. Only the single depth loop of the paper (PD on depth, eq. (19)) exists;
-#: a cascade with an inner pitch loop is not built yet.
-STRUCTURES: dict[str, str] = {"single": "single depth loop (eq. 19)"}
+#: Loop structures: the paper's single depth loop (PD on depth, eq. (19)), and a cascade
+#: whose outer depth loop commands the pitch of an inner pitch loop (successive loop
+#: closure: Prestero 2001, sec. 9; Fossen 2021, sec. 16.3; :mod:`auvdepth.design.cascade`).
+STRUCTURES: dict[str, str] = {
+    "single": "single depth loop (eq. 19)",
+    "cascade": "cascade: depth loop over an inner pitch loop",
+}
 
 Plant = Literal["ipdt", "linear", "nonlinear"]
 Mode = Literal["rule", "gains"]
+Structure = Literal["single", "cascade"]
+OuterGainMargin = Literal["chosen", "given"]
 
 
 @dataclass(frozen=True)
@@ -60,12 +69,14 @@ class DesignState:
         Modelling convention (None: the vehicle's own).
     plant : {'ipdt', 'linear', 'nonlinear'}
         The plant the step response and the loop views are drawn for (:data:`PLANTS`).
-    structure : str
-        Loop structure (:data:`STRUCTURES`; ``'single'`` only).
+    structure : {'single', 'cascade'}
+        Loop structure (:data:`STRUCTURES`).
     mode : {'rule', 'gains'}
-        Gains from a tuning rule applied to the IPDT fit, or given freely.
+        Gains from a tuning rule applied to the IPDT fit, or given freely (the single
+        loop only).
     rule : str
-        Tuning rule (:func:`auvdepth.design.rules.rule_names`).
+        Tuning rule (:func:`auvdepth.design.rules.rule_names`); the outer loop's in a
+        cascade.
     gain_margin : float
         Am [-] for the rules that take one.
     phase_margin_deg : float or None
@@ -76,12 +87,26 @@ class DesignState:
         Depth step [m].
     t_end : float
         Duration of the step response [s].
+    inner_rule : {'exact-margin', 'pole-placement'}
+        Cascade: the inner loop's rule (:data:`auvdepth.design.cascade.INNER_RULES`).
+    inner_phase_margin_deg : float
+        Cascade, ``'exact-margin'``: the inner loop's phase margin [deg].
+    damping : float
+        Cascade, ``'pole-placement'``: damping ratio of the pitch poles [-].
+    pitch_limit_deg : float
+        Cascade: limit of the pitch command [deg].
+    outer_gain_margin : {'chosen', 'given'}
+        Cascade, a rule that takes Am: Am chosen by the design among 2, 3, 4, 5, 6 and 8
+        (the one ranked best, as ``auvdepth tune`` without ``--gain-margin``), or
+        ``gain_margin``.
+
+    The cascade's defaults are those of ``auvdepth tune --structure cascade``.
     """
 
     vehicle: str = "kadam-tiwari"
     convention: str | None = None
     plant: Plant = "linear"
-    structure: str = "single"
+    structure: Structure = "single"
     mode: Mode = "rule"
     rule: str = "gain-margin"
     gain_margin: float = 2.0
@@ -91,15 +116,22 @@ class DesignState:
     kd: float = 0.3401
     step: float = 1.0
     t_end: float = 30.0
+    inner_rule: str = "exact-margin"
+    inner_phase_margin_deg: float = 60.0
+    damping: float = 0.8
+    pitch_limit_deg: float = 15.0
+    outer_gain_margin: OuterGainMargin = "chosen"
 
     def to_query(self) -> str:
-        """The URL query string of the state (``?``-less): the vehicle, and the other
-        choices where they differ from the defaults."""
+        """The URL query string of the state (``?``-less): the vehicle and the structure
+        (whose default depends on the vehicle: the cascade where no single loop
+        stabilises it), and the other choices where they differ from the defaults."""
         default = DesignState()
         items = []
         for f in fields(self):
             value = getattr(self, f.name)
-            if value is not None and (f.name == "vehicle" or value != getattr(default, f.name)):
+            always = f.name in ("vehicle", "structure")
+            if value is not None and (always or value != getattr(default, f.name)):
                 items.append((_QUERY_NAMES[f.name], _text(value)))
         return urlencode(items)
 
@@ -123,6 +155,11 @@ _QUERY_NAMES = {
     "kd": "kd",
     "step": "step",
     "t_end": "t_end",
+    "inner_rule": "inner_rule",
+    "inner_phase_margin_deg": "inner_pm_deg",
+    "damping": "damping",
+    "pitch_limit_deg": "pitch_limit_deg",
+    "outer_gain_margin": "outer_am",
 }
 
 #: Allowed values of the numeric fields (those of the CLI's flags).
@@ -134,6 +171,9 @@ _BOUNDS = {
     "kd": v.GIVEN_CONTROLLER_GAIN,
     "step": v.DEPTH,
     "t_end": v.TIME_SPAN,
+    "inner_phase_margin_deg": v.PHASE_MARGIN.in_degrees(),
+    "damping": v.DAMPING,
+    "pitch_limit_deg": v.PITCH_LIMIT_DEG,
 }
 
 
@@ -186,6 +226,8 @@ def state_from_query(
         "structure": tuple(STRUCTURES),
         "mode": ("rule", "gains"),
         "rule": rule_names(),
+        "inner_rule": tuple(INNER_RULES),
+        "outer_gain_margin": ("chosen", "given"),
     }
     values: dict[str, Any] = {}
     messages = []
@@ -226,6 +268,44 @@ def rule_specification(state: DesignState) -> dict[str, float | None]:
     return spec
 
 
+def cascade_specification(state: DesignState) -> dict[str, Any]:
+    """The keywords of :func:`auvdepth.design.cascade.design_cascade` the state gives, as
+    ``auvdepth tune --structure cascade`` gives them (the vehicle's travel limit and servo
+    lag are the vehicle's).
+
+    ``outer_rule``; ``gain_margin`` [-] (None: chosen by the design); ``phase_margin``
+    [rad] or None; ``inner_rule``; ``inner_phase_margin`` [rad]; ``damping`` [-];
+    ``pitch_limit`` [rad].
+    """
+    spec = rule_specification(state)
+    return {
+        "outer_rule": state.rule,
+        "gain_margin": spec.get("gain_margin") if state.outer_gain_margin == "given" else None,
+        "phase_margin": spec.get("phase_margin"),
+        "inner_rule": state.inner_rule,
+        "inner_phase_margin": math.radians(state.inner_phase_margin_deg),
+        "damping": state.damping,
+        "pitch_limit": math.radians(state.pitch_limit_deg),
+    }
+
+
+def _cascade_flags(state: DesignState) -> list[str]:
+    """``--structure cascade``, the outer rule and the inner loop's options, as
+    :func:`cascade_specification` (the inner rule's own option only)."""
+    spec = cascade_specification(state)
+    flags = ["--structure", "cascade", "--rule", state.rule]
+    if spec["gain_margin"] is not None:
+        flags += ["--gain-margin", _text(state.gain_margin)]
+    if spec["phase_margin"] is not None:
+        flags += ["--phase-margin-deg", _text(state.phase_margin_deg)]
+    flags += ["--inner-rule", state.inner_rule]
+    if state.inner_rule == "exact-margin":
+        flags += ["--inner-phase-margin-deg", _text(state.inner_phase_margin_deg)]
+    else:
+        flags += ["--damping", _text(state.damping)]
+    return [*flags, "--pitch-limit-deg", _text(state.pitch_limit_deg)]
+
+
 def _rule_flags(state: DesignState) -> list[str]:
     spec = rule_specification(state)
     flags = ["--rule", state.rule]
@@ -243,8 +323,8 @@ def _gain_flags(state: DesignState) -> list[str]:
 def cli_commands(
     state: DesignState,
     vehicle_argument: str,
-    gain: float,
-    dead_time: float,
+    gain: float | None,
+    dead_time: float | None,
     travel_limit_deg: float,
 ) -> dict[str, str]:
     """The ``auvdepth`` commands that compute what the page shows for ``state``.
@@ -254,9 +334,9 @@ def cli_commands(
     state : DesignState
     vehicle_argument : str
         What ``--vehicle`` is given: the preset name or the vehicle file's path.
-    gain, dead_time : float
-        The IPDT fit K [m/(s rad)] and d [s] the design is tuned on (written in full, for
-        the IPDT plant's simulation).
+    gain, dead_time : float or None
+        The IPDT fit K [m/(s rad)] and d [s] the single loop is tuned on (written in full,
+        for the IPDT plant's simulation); None for a cascade on a vehicle without one.
     travel_limit_deg : float
         The vehicle's stern-plane travel limit [deg] (given to the IPDT plant's simulation,
         whose default is 30 deg).
@@ -273,16 +353,22 @@ def cli_commands(
     if state.convention is not None:
         vehicle += ["--convention", state.convention]
     ipdt = ["--gain", repr(gain), "--dead-time", repr(dead_time)]
-    by_rule = state.mode == "rule"
-    controller = _rule_flags(state) if by_rule else _gain_flags(state)
+    cascade = state.structure == "cascade"
+    by_rule = cascade or state.mode == "rule"
+    if cascade:
+        controller = _cascade_flags(state)
+    else:
+        controller = _rule_flags(state) if by_rule else _gain_flags(state)
     run = ["--step", _text(state.step), "--t-end", _text(state.t_end)]
     out: dict[str, list[str]] = {}
     if by_rule:
         out["design"] = ["tune", *vehicle, *controller]
     else:
         out["design"] = ["margins", *vehicle, *ipdt, *controller]
-    verify = ["verify", *vehicle, *(controller if by_rule else []), "--no-actuator-in-fit"]
-    if state.plant == "ipdt":
+    # (a cascade is designed on the linear model: there is no IPDT fit to leave the servo out of)
+    unfitted = [] if cascade else ["--no-actuator-in-fit"]
+    verify = ["verify", *vehicle, *(controller if by_rule else []), *unfitted]
+    if state.plant == "ipdt" and not cascade:
         limit = ["--saturation-deg", f"{travel_limit_deg:.12g}"]
         out["step_response"] = ["simulate", *ipdt, *controller, *run, *limit]
     elif state.plant == "linear":
@@ -298,5 +384,5 @@ def cli_commands(
                 _text(state.t_end),
             ]
         if rule_specification(state).get("phase_margin") is None:
-            out["robustness"] = ["robustness", *vehicle, *_rule_flags(state)]
+            out["robustness"] = ["robustness", *vehicle, *controller]
     return {k: shlex.join(["auvdepth", *args]) for k, args in out.items()}

@@ -60,10 +60,12 @@ def register(sub: Any) -> None:
         help=COMMANDS["app"],
         description="Serve the depth-autopilot tuner on http://127.0.0.1:PORT/ and open it "
         "in the browser: choose a vehicle (or upload a vehicle TOML file), a convention, a "
-        "plant and a rule with its gain and phase margins (or free gains), and see at once "
-        "the step response with the stern-plane travel limit, the Bode and Nyquist plots "
-        "and the margins with the exact delay, the paper's rule (Kadam & Tiwari eqs. "
-        "(20)-(21)) beside the chosen one; run the nonlinear verification and a robustness "
+        "plant, the structure (the single depth loop, or a cascade with an inner pitch loop, "
+        "chosen for a vehicle no single loop stabilises) and a rule with its gain and phase "
+        "margins (or free gains), and see at once the step response with the stern-plane "
+        "travel limit, the Bode and Nyquist plots and the margins with the exact delay, the "
+        "paper's rule (Kadam & Tiwari eqs. (20)-(21)) or the other inner-loop rule beside "
+        "the chosen one; run the nonlinear verification and a robustness "
         "study from the page. The address bar holds the design (share it as a link); the "
         "page exports it as JSON and as the equivalent auvdepth commands. Works offline. "
         "Needs the optional extra: pip install 'auvdepth[app]'.",
