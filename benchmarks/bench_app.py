@@ -1,18 +1,27 @@
-"""Benchmark of the tuner in the browser: the server time of a gain-margin slider move.
+"""Benchmark of the tuner in the browser: the server time of a slider move.
 
-Run by hand: ``python benchmarks/bench_app.py`` (needs ``auvdepth[app]``). For the IPDT and
-the full linear plant of the paper's vehicle, the slider moves over Am = 1.5 ... 4.5 in steps
-of 0.1 (31 moves; rule ``gain-margin``, the paper's rule beside it), and each move is timed
-in the same process as
+Run by hand: ``python benchmarks/bench_app.py`` (needs ``auvdepth[app]``). Each case moves
+one slider over 31 values and times each move in the same process:
+
+* single loop, the paper's vehicle, IPDT and full linear plant: the gain-margin slider over
+  Am = 1.5 ... 4.5 in steps of 0.1 (rule ``gain-margin``, the paper's rule beside it);
+* cascade, REMUS 100 (no single loop holds it), full linear plant: the inner phase-margin
+  slider over 50 ... 80 deg (inner rule ``exact-margin``, Am chosen by the design; the
+  pole-placement inner loop beside it, unchanged by the move), and the gain-margin slider
+  over Am = 1.5 ... 4.5 with Am given (both inner rules designed again at each move);
+
+each move timed as
 
 * ``server``: the whole request the browser sends, POST /_dash-update-component through
   Flask's test client (parsing, the callback, JSON of the margins, warnings, step, Bode and
   Nyquist figures, comparison and commands; target: median <= 150 ms, and the count of
   moves within it is printed);
-* ``callback``: :meth:`auvdepth.app.server.Tuner.update_views` alone;
-* ``baseline``: what the CLI computes for the same numbers, ``auvdepth tune --vehicle
-  kadam-tiwari --rule gain-margin --gain-margin AM --json`` and ``auvdepth simulate ...
-  --json`` through :func:`auvdepth.cli.main` (standard output discarded);
+* ``callback``: :meth:`auvdepth.app.server.Tuner.update_views` alone, on the state half
+  a slider step further (not the one just requested: the page keeps its cascade designs,
+  and a design is made once per move);
+* ``baseline``: what the CLI computes for the same numbers, the page's own ``auvdepth tune
+  ... --json`` and ``auvdepth simulate ... --json`` (:func:`auvdepth.app.state.cli_commands`)
+  through :func:`auvdepth.cli.main` (standard output discarded);
 
 and prints the median and largest time of each, the ratio server / baseline and whether the
 target is met.
@@ -23,15 +32,19 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import shlex
 import statistics
 import time
+from dataclasses import replace
 
 from auvdepth.app.server import CONTROLS, Tuner
 from auvdepth.app.state import DesignState
+from auvdepth.app.views import equivalent_commands
 from auvdepth.cli import main as cli
 
 TARGET = 0.150  # [s]
 MOVES = [round(1.5 + 0.1 * i, 10) for i in range(31)]
+INNER_MOVES = [50.0 + i for i in range(31)]
 OUTPUTS = (
     "status.children",
     "margins.children",
@@ -41,12 +54,28 @@ OUTPUTS = (
     "nyquist-figure.figure",
     "comparison.children",
     "commands.children",
+    "structure-note.children",
     "error.children",
 )
+SINGLE = DesignState(vehicle="kadam-tiwari", rule="gain-margin")
+CASCADE = DesignState(vehicle="remus-100", structure="cascade", plant="linear")
+#: (name, the slider's control id, the field it sets, its values, the state it moves)
+CASES = [
+    ("ipdt", "gain-margin", "gain_margin", MOVES, replace(SINGLE, plant="ipdt")),
+    ("linear", "gain-margin", "gain_margin", MOVES, replace(SINGLE, plant="linear")),
+    ("cascade, inner PM", "inner-phase-margin", "inner_phase_margin_deg", INNER_MOVES, CASCADE),
+    (
+        "cascade, Am",
+        "gain-margin",
+        "gain_margin",
+        MOVES,
+        replace(CASCADE, outer_gain_margin="given"),
+    ),
+]
 
 
-def _payload(values: list) -> dict:
-    """The body of the request Dash's renderer sends when the gain-margin slider moves."""
+def _payload(values: list, changed: str) -> dict:
+    """The body of the request Dash's renderer sends when the slider ``changed`` moves."""
     return {
         "output": ".." + "...".join(OUTPUTS) + "..",
         "outputs": [dict(zip(("id", "property"), o.split("."), strict=True)) for o in OUTPUTS],
@@ -55,7 +84,7 @@ def _payload(values: list) -> dict:
             {"id": i, "property": p, "value": v}
             for (i, p), v in zip(CONTROLS, values, strict=True)
         ],
-        "changedPropIds": ["gain-margin.value"],
+        "changedPropIds": [f"{changed}.value"],
         "state": [],
     }
 
@@ -70,23 +99,26 @@ def main() -> None:
     tuner = Tuner("kadam-tiwari")
     app = tuner.app()
     tuner.warm_up()
+    tuner.evaluation(CASCADE, None)  # (its first design: the cascade's models and the cache)
     client = app.server.test_client()
     client.get("/")
     print(
-        f"{len(MOVES)} moves of the gain-margin slider, Am = {MOVES[0]} ... {MOVES[-1]}; "
-        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+        f"{len(MOVES)} moves of a slider per case; load average {os.getloadavg()[0]:.1f} on "
+        f"{os.cpu_count()} CPUs"
     )
     print(
-        f"{'plant':<8} {'what':<10} {'median [ms]':>12} {'p90 [ms]':>10} {'max [ms]':>10} "
+        f"{'case':<18} {'what':<10} {'median [ms]':>12} {'p90 [ms]':>10} {'max [ms]':>10} "
         f"{'KiB':>6}"
     )
     met = True
-    for plant in ("ipdt", "linear"):
+    for name, slider, field, moves, start in CASES:
         server, callback, baseline, size = [], [], [], 0
-        for am in MOVES:
-            state = DesignState(plant=plant, gain_margin=am)
+        step = 0.5 * (moves[1] - moves[0])
+        for x in moves:
+            state = replace(start, **{field: x})
             values = tuner.control_values(state)
-            body = _payload(values)
+            twin = tuner.control_values(replace(start, **{field: x + step}))
+            body = _payload(values, slider)
             response = None
 
             def post(body=body) -> None:
@@ -95,35 +127,29 @@ def main() -> None:
 
             server.append(_timed(post))
             assert response is not None and response.status_code == 200
+            assert b"not computed" not in response.data, name
             size = max(size, len(response.data))
-            callback.append(_timed(lambda values=values: tuner.update_views(None, *values)))
-            sim = ["--gain-margin", str(am), "--rule", "gain-margin", "--json"]
-            if plant == "ipdt":
-                fit = tuner.models(state, None).fit
-                sim += ["--gain", repr(fit.gain), "--dead-time", repr(fit.dead_time)]
-                sim += ["--saturation-deg", "30"]
-            else:
-                sim += ["--vehicle", "kadam-tiwari"]
+            callback.append(_timed(lambda twin=twin: tuner.update_views(None, *twin)))
+            commands = equivalent_commands(tuner.evaluation(state, None), state.vehicle)
 
-            def run_cli(sim=sim, am=am) -> None:
+            def run_cli(commands=commands) -> None:
                 with contextlib.redirect_stdout(io.StringIO()):
-                    tune = ["tune", "--vehicle", "kadam-tiwari", "--rule", "gain-margin"]
-                    assert cli([*tune, "--gain-margin", str(am), "--json"]) == 0
-                    assert cli(["simulate", *sim]) == 0
+                    for key in ("design", "step_response"):
+                        assert cli([*shlex.split(commands[key])[1:], "--json"]) == 0
 
             baseline.append(_timed(run_cli))
-        for name, times in (("server", server), ("callback", callback), ("baseline", baseline)):
-            kib = f"{size / 1024:6.0f}" if name == "server" else ""
+        for what, times in (("server", server), ("callback", callback), ("baseline", baseline)):
+            kib = f"{size / 1024:6.0f}" if what == "server" else ""
             p90 = statistics.quantiles(times, n=10)[-1]
             print(
-                f"{plant:<8} {name:<10} {1e3 * statistics.median(times):12.1f} "
+                f"{name:<18} {what:<10} {1e3 * statistics.median(times):12.1f} "
                 f"{1e3 * p90:10.1f} {1e3 * max(times):10.1f} {kib:>6}"
             )
         ratio = statistics.median(server) / statistics.median(baseline)
         moves = sum(t <= TARGET for t in server)
         met &= statistics.median(server) <= TARGET
         print(
-            f"{plant:<8} server / baseline (medians) = {ratio:.2f}; moves within "
+            f"{name:<18} server / baseline (medians) = {ratio:.2f}; moves within "
             f"{1e3 * TARGET:.0f} ms: {moves} of {len(server)}"
         )
     print(
