@@ -305,7 +305,6 @@ def test_export_json_of_a_cascade_carries_its_design_and_commands(tuner):
     assert "open-loop unstable" in record["notes"][0]
 
 
-@pytest.mark.slow
 def test_the_buttons_verify_and_study_the_cascade_as_the_cli_does(cli, capsys, tuner):
     values = tuner.control_values(DesignState(vehicle="remus-100", structure="cascade"))
     progress, text = _frames(tuner.verify(None, *values))[-1]
