@@ -310,7 +310,7 @@ def test_the_buttons_verify_and_study_the_cascade_as_the_cli_does(cli, capsys, t
     progress, text = _frames(tuner.verify(None, *values))[-1]
     assert progress == 1
     capsys.readouterr()
-    assert main(["verify", "--vehicle", "remus-100", "--quiet"]) == 1  # not verified
+    assert main(["verify", "--vehicle", "remus-100", "--quiet"]) == 0  # verified
     printed = capsys.readouterr().out.splitlines()
     assert text.splitlines()[-len(printed) :] == printed
     frames = _frames(tuner.robustness(200, 20, None, *values))
