@@ -50,7 +50,13 @@ from auvdepth.simulation.metrics import (
 )
 from auvdepth.simulation.plants import Plant, PlantBatch
 from auvdepth.simulation.results import BatchMetrics, BatchResult
-from auvdepth.simulation.zoh import GRID_TOLERANCE, DelayedZOH, discretize_batch
+from auvdepth.simulation.zoh import (
+    GRID_TOLERANCE,
+    DelayedZOH,
+    discretize_batch,
+    one_blas_thread,
+    split_delay,
+)
 from auvdepth.validation import check_samples
 
 __all__ = ["simulate_batch"]
@@ -113,15 +119,12 @@ def _numpy_lanes(
         ring[k % L] = a
         if k == K - 1:
             break
-        if one_delay:  # a_{k-n}, a_{k-n-1}: rows of the ring
-            a0 = ring[(k - steps[0]) % L] if k >= steps[0] else 0.0
-            a1 = ring[(k - steps[0] - 1) % L] if k >= steps[0] + 1 else 0.0
+        if one_delay:  # a_{k-n}, a_{k-n-1}: rows of the ring (which holds 0 before t_0)
+            a0, a1 = ring[(k - steps[0]) % L], ring[(k - steps[0] - 1) % L]
         else:
-            a0 = np.where(k >= steps, ring[(k - steps) % L, lanes], 0.0)
-            a1 = np.where(k >= steps + 1, ring[(k - steps - 1) % L, lanes], 0.0)
+            a0, a1 = ring[(k - steps) % L, lanes], ring[(k - steps - 1) % L, lanes]
         if c.observer:
-            z0 = ring[(k - nq) % L] if k >= nq else 0.0
-            z1 = ring[(k - nq - 1) % L] if k >= nq + 1 else 0.0
+            z0, z1 = ring[(k - nq) % L], ring[(k - nq - 1) % L]
             st[OBSERVER_Z] = c.ob_u_pole * st[OBSERVER_Z] + c.ob_h0 * z0 + c.ob_h1 * z1
         xn = phi[:, 0] * x[0]  # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1}
         for j in range(1, n):
@@ -140,7 +143,8 @@ def _numpy_lanes(
 
 
 def _numba_lanes(
-    disc: DelayedZOH,
+    batch: PlantBatch,
+    delay: FloatArray,
     outputs: tuple[int, int, int],
     setup: Any,
     ms: MetricSettings,
@@ -151,23 +155,18 @@ def _numba_lanes(
     samples: IntArray,
     threads: int,
 ) -> FloatArray:
-    """The compiled :func:`~auvdepth.simulation.loop.run_loop` over blocks of variants (lanes
-    last, padded to whole blocks with copies of variant 0), the blocks on ``threads``
-    threads (the compiled loop releases the GIL); returns the envelopes."""
+    """The compiled :func:`~auvdepth.simulation.loop.run_loop` over blocks of variants (padded
+    to whole blocks with copies of variant 0), the blocks on ``threads`` threads; returns the
+    envelopes. A block's plants are discretised in its thread (scipy's expm holds the GIL,
+    the compiled loop releases it: the two overlap); each plant's ZOH is its own."""
     from concurrent.futures import ThreadPoolExecutor
 
-    N, n = disc.gamma0.shape
+    N, n = batch.B.shape
     blocks = max(1, -(-N // LANES))  # lanes of a block stay in cache
     width = -(-N // blocks)
-    lane = np.concatenate([np.arange(N), np.zeros(blocks * width - N, dtype=np.int64)])
-
-    def by_block(a: NDArray[Any]) -> NDArray[Any]:  # (N, ...) -> (blocks, ..., width)
-        b = a[lane].reshape(blocks, width, *a.shape[1:])
-        return np.ascontiguousarray(np.moveaxis(b, 1, -1))
-
-    slots = np.where(np.arange(blocks * width) < N, keep_slot[lane], -1).reshape(blocks, width)
-    steps, frac = by_block(disc.delay_steps), by_block(disc.delay_fraction)
-    phi, g0, g1 = by_block(disc.phi), by_block(disc.gamma0), by_block(disc.gamma1)
+    flat = np.concatenate([np.arange(N), np.zeros(blocks * width - N, dtype=np.int64)])
+    slots = np.where(np.arange(blocks * width) < N, keep_slot[flat], -1).reshape(blocks, width)
+    lane = flat.reshape(blocks, width)
     K = setup.time.size
     envelope = np.empty((blocks, 2, K))
     envelope[:, 0], envelope[:, 1] = np.inf, -np.inf
@@ -176,18 +175,22 @@ def _numba_lanes(
     no_states, no_rows = np.zeros((0, K, n)), np.zeros((0, K))
 
     def run_block(b: int) -> None:
+        i = lane[b]
+        d = discretize_batch(batch.A[i], batch.B[i], setup.dt, delay[i])
+        phi, g0, g1 = (
+            np.ascontiguousarray(np.moveaxis(v, 0, -1)) for v in (d.phi, d.gamma0, d.gamma1)
+        )
         plant = DiscretePlant(
-            LINEAR, *outputs, steps[b], frac[b], setup.dt, phi[b], g0[b], g1[b],
+            LINEAR, *outputs, d.delay_steps, d.delay_fraction, setup.dt, phi, g0, g1,
             np.zeros((0, n)), np.zeros((0, 0)), np.zeros(0), setup.divergence_bound,
         )  # fmt: skip
         run_loop_compiled(  # type: ignore[misc]
             plant, setup.coeffs, setup.reference, setup.raw_reference, setup.time, ms, None,
             np.zeros((n, width)), slots[b], no_states, depth, no_rows, applied, no_rows,
-            envelope[b],
-            block_metrics[b], block_samples[b],
+            envelope[b], block_metrics[b], block_samples[b],
         )  # fmt: skip
 
-    with ThreadPoolExecutor(max_workers=threads) as pool:
+    with one_blas_thread(), ThreadPoolExecutor(max_workers=threads) as pool:
         list(pool.map(run_block, range(blocks)))
     metrics[:] = block_metrics.reshape(-1, metrics.shape[1])[:N]
     samples[:] = block_samples.reshape(-1)[:N]
@@ -286,7 +289,7 @@ def simulate_batch(
         raise InputError("a cascade needs the pitch states: give vehicle models, not IPDT ones")
     delay = batch.input_delay + setup.extra_delay
     check_samples("the largest input delay / dt (the delay buffer)", float(delay.max()), setup.dt)
-    disc = discretize_batch(batch.A, batch.B, setup.dt, delay)
+    delay = np.broadcast_to(np.asarray(delay, dtype=float), (batch.size,))
     time = setup.time
     K = time.size
     t_tol = GRID_TOLERANCE * setup.dt
@@ -301,12 +304,13 @@ def simulate_batch(
     envelope[:, 0], envelope[:, 1] = np.inf, -np.inf
     with np.errstate(all="ignore"):  # diverged lanes give inf and nan until they stop
         if chosen == "numpy":
+            disc = discretize_batch(batch.A, batch.B, setup.dt, delay)
             _numpy_lanes(
                 disc, outputs, setup, ms, keep_slot, depth, stern, envelope, metrics, samples
             )
         else:
             envelope = _numba_lanes(
-                disc, outputs, setup, ms, keep_slot, depth, stern, metrics, samples,
+                batch, delay, outputs, setup, ms, keep_slot, depth, stern, metrics, samples,
                 int(threads),
             )  # fmt: skip
     diverged = samples < K
@@ -317,7 +321,7 @@ def simulate_batch(
     env_max[~np.isfinite(env_max)] = np.nan
     cols = {name: metrics[:, i].copy() for i, name in enumerate(_STEP_METRICS)}
     messages = list(setup.messages)
-    n_frac = int(np.count_nonzero(disc.delay_fraction > 0.0))
+    n_frac = int(np.count_nonzero(split_delay(delay, setup.dt)[1] > 0.0))
     if n_frac:
         messages.append(
             f"{n_frac} of {N} variants have a fractional input delay in samples; "

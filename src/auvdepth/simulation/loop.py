@@ -386,20 +386,22 @@ def run_loop(
                     pitch_command[row, k] = st[_C, lane]
         if k == n_samples - 1:
             break
-        for li in range(width):  # the delayed inputs a_{k-n}, a_{k-n-1} from the ring
+        # the delayed inputs a_{k-n}, a_{k-n-1} from the ring (holding 0 where not yet
+        # written: it is longer than every delay by 2), and the observer's z_{k+1} =
+        # q z_k + h0 a_{k-m} + h1 a_{k-m-1}
+        for li in range(width):
             j0 = slot - steps[li]
-            j0 = j0 + size if j0 < 0 else j0
-            j1 = j0 - 1 if j0 > 0 else size - 1
-            a0[li] = ring[j0, li] if k >= steps[li] else 0.0
-            a1[li] = ring[j1, li] if k > steps[li] else 0.0
-        if c.observer:  # z_{k+1} = q z_k + h0 a_{k-m} + h1 a_{k-m-1}
+            j0 = select(j0 < 0, j0 + size, j0)
+            a0[li] = ring[j0, li]
+            a1[li] = ring[select(j0 > 0, j0 - 1, size - 1), li]
+        if c.observer:
             j0 = slot - nq
-            j0 = j0 + size if j0 < 0 else j0
-            j1 = j0 - 1 if j0 > 0 else size - 1
+            j0 = select(j0 < 0, j0 + size, j0)
+            j1 = select(j0 > 0, j0 - 1, size - 1)
             for li in range(width):
-                z0 = ring[j0, li] if k >= nq else 0.0
-                z1 = ring[j1, li] if k > nq else 0.0
-                st[_Z, li] = c.ob_u_pole * st[_Z, li] + c.ob_h0 * z0 + c.ob_h1 * z1
+                st[_Z, li] = (
+                    c.ob_u_pole * st[_Z, li] + c.ob_h0 * ring[j0, li] + c.ob_h1 * ring[j1, li]
+                )
         advance(plant, hook, x, xn, a0, a1, k, t, inside)
         if not inside.all():  # a lane that left the bound stops
             for li in range(width):

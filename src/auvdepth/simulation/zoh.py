@@ -35,6 +35,7 @@ __all__ = [
     "discretize_batch",
     "discretize_delayed_zoh",
     "expm",
+    "one_blas_thread",
     "split_delay",
 ]
 
@@ -87,14 +88,20 @@ def split_delay(delay: ArrayLike, dt: float) -> tuple[IntArray, FloatArray]:
 
 
 def expm(m: FloatArray) -> FloatArray:
-    """``scipy.linalg.expm`` of one matrix or a stack, BLAS on one thread (threadpoolctl,
-    if installed: on small matrices BLAS threads only spin, up to 40 times slower on a
-    loaded machine)."""
+    """``scipy.linalg.expm`` of one matrix or a stack, in :func:`one_blas_thread`."""
     from scipy.linalg import expm as scipy_expm
 
-    blas = _blas_controller()
-    with contextlib.nullcontext() if blas is None else blas.limit(limits=1, user_api="blas"):
+    with one_blas_thread():
         return np.asarray(scipy_expm(m))
+
+
+def one_blas_thread() -> Any:
+    """A context in which BLAS runs on one thread (threadpoolctl, if installed): on small
+    matrices BLAS threads only spin, up to 40 times slower on a loaded machine. The setting
+    is process-wide: threads that each enter it run inside an outer one (then every exit
+    restores one thread, and the outer exit the setting before)."""
+    blas = _blas_controller()
+    return contextlib.nullcontext() if blas is None else blas.limit(limits=1, user_api="blas")
 
 
 @functools.cache
