@@ -24,6 +24,8 @@ __all__ = [
     "compiled",
     "default_threads",
     "jitable",
+    "lane_columns",
+    "lanes",
     "numba_available",
     "python_only",
     "select",
@@ -122,6 +124,30 @@ if numba is not None:
                 return lambda cond, a, b: _pick(cond, a, b)
             return lambda cond, a, b: a if cond else b
         return lambda cond, a, b: np.where(cond, a, b)
+
+
+def lanes(width: int) -> Any:
+    """The passes of a loop over ``width`` lanes: one per lane (``range(width)``) in compiled
+    code and for a single lane; in Python one pass over all lanes at once
+    (``(slice(None),)``: numpy does the loop)."""
+    return range(width) if width == 1 else (slice(None),)
+
+
+def lane_columns(width: int, most: int) -> int:
+    """Columns of a per-lane work array for ``width`` lanes: ``most`` in compiled code (a
+    constant, so that the compiler knows where the rows lie), ``width`` in Python."""
+    return width
+
+
+if numba is not None:
+
+    @overload(lanes, inline="always")
+    def _lanes(width):  # type: ignore[no-untyped-def]  # numba compares the signatures
+        return lambda width: range(width)
+
+    @overload(lane_columns, inline="always")
+    def _lane_columns(width, most):  # type: ignore[no-untyped-def]
+        return lambda width, most: most
 
 
 def python_only(fn: F) -> F:

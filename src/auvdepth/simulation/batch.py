@@ -10,10 +10,10 @@ the variants at each sample) is accumulated on the fly. Memory is O(N + kept * s
 A variant whose state leaves the divergence bound is stopped there and flagged
 (``diverged``, ``divergence_time``); its other metrics are NaN.
 
-Two kernels: ``'numba'`` runs the compiled loop (:func:`auvdepth.simulation.loop.run_loop`)
-on blocks of variants, the blocks on threads; ``'numpy'`` runs the same law functions over
-arrays of variants. One variant's numbers never depend on the rest of the
-batch, the blocks or the threads.
+Two kernels of the one loop (:func:`auvdepth.simulation.loop.run_loop`): ``'numba'`` runs it
+compiled on blocks of variants, the blocks on threads; ``'numpy'`` runs it interpreted, the
+law over arrays of all the variants at once. One variant's numbers never depend on the rest
+of the batch, the blocks or the threads.
 """
 
 from __future__ import annotations
@@ -31,32 +31,12 @@ from auvdepth.jit import check_backend, default_threads
 from auvdepth.models.controller import CascadeGains, ControllerGains
 from auvdepth.simulation.inputs import LoopSettings, setup_run
 from auvdepth.simulation.linear import discretize_observer
-from auvdepth.simulation.loop import (
-    LANES,
-    LINEAR,
-    N_CONTROLLER_STATES,
-    OBSERVER_Z,
-    DiscretePlant,
-    control_step,
-    run_loop_compiled,
-)
+from auvdepth.simulation.loop import LANES, LINEAR, DiscretePlant, run_loop, run_loop_compiled
 from auvdepth.simulation.metrics import METRIC_NAMES as _STEP_METRICS
-from auvdepth.simulation.metrics import (
-    N_ACCUMULATORS,
-    MetricSettings,
-    metrics_finish,
-    metrics_start,
-    metrics_update,
-)
+from auvdepth.simulation.metrics import MetricSettings
 from auvdepth.simulation.plants import Plant, PlantBatch
 from auvdepth.simulation.results import BatchMetrics, BatchResult
-from auvdepth.simulation.zoh import (
-    GRID_TOLERANCE,
-    DelayedZOH,
-    discretize_batch,
-    one_blas_thread,
-    split_delay,
-)
+from auvdepth.simulation.zoh import GRID_TOLERANCE, discretize_batch, one_blas_thread, split_delay
 from auvdepth.validation import check_samples
 
 __all__ = ["simulate_batch"]
@@ -65,84 +45,9 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 _MAX_KEPT = 10_000
-ALL = slice(None)  # the law over every lane at once
 
 
-def _numpy_lanes(
-    disc: DelayedZOH,
-    outputs: tuple[int, int, int],
-    setup: Any,
-    ms: MetricSettings,
-    keep_slot: IntArray,
-    depth: FloatArray,
-    applied: FloatArray,
-    envelope: FloatArray,
-    metrics: FloatArray,
-    samples: IntArray,
-) -> None:
-    """The loop of every variant with the law over arrays of variants (the numpy kernel);
-    ``outputs`` are the (z, theta, q) states (-1: none)."""
-    output_index, *pitch_states = outputs
-    c, bound, time = setup.coeffs, setup.divergence_bound, setup.time
-    reference, raw_reference = setup.reference, setup.raw_reference
-    N, n = disc.gamma0.shape
-    K = reference.size
-    steps, nq = disc.delay_steps, c.ob_delay_steps
-    L = int(max(steps.max(), nq)) + 2
-    ring = np.zeros((L, N))
-    lanes = np.arange(N)
-    one_delay = bool(np.all(steps == steps[0]))
-    phi = np.moveaxis(disc.phi, 0, -1).copy()  # lanes last, as in the compiled loop
-    g0, g1 = disc.gamma0.T.copy(), disc.gamma1.T.copy()
-    x = np.zeros((n, N))
-    st = np.zeros((N_CONTROLLER_STATES, N))
-    acc = np.empty((N_ACCUMULATORS, N))
-    metrics_start(acc)
-    alive = np.ones(N, dtype=bool)
-    samples[:] = K
-    kept = np.flatnonzero(keep_slot >= 0)
-    rows = keep_slot[kept]
-    for k in range(K):
-        y = x[output_index]
-        pitch, rate = (x[j] if j >= 0 else 0.0 for j in pitch_states)
-        _, a = control_step(c, st, ALL, y, reference[k], pitch, rate)
-        metrics_update(
-            acc, ALL, ms, k, time[k], time[k - 1] if k else time[0], y, raw_reference[k] - y, a
-        )
-        if np.any(alive):
-            live_y = y if alive.all() else y[alive]
-            envelope[0, 0, k] = min(envelope[0, 0, k], float(np.min(live_y)))
-            envelope[0, 1, k] = max(envelope[0, 1, k], float(np.max(live_y)))
-        live = alive[kept]
-        depth[rows[live], k] = y[kept[live]]
-        applied[rows[live], k] = a[kept[live]]
-        ring[k % L] = a
-        if k == K - 1:
-            break
-        if one_delay:  # a_{k-n}, a_{k-n-1}: rows of the ring (which holds 0 before t_0)
-            a0, a1 = ring[(k - steps[0]) % L], ring[(k - steps[0] - 1) % L]
-        else:
-            a0, a1 = ring[(k - steps) % L, lanes], ring[(k - steps - 1) % L, lanes]
-        if c.observer:
-            z0, z1 = ring[(k - nq) % L], ring[(k - nq - 1) % L]
-            st[OBSERVER_Z] = c.ob_u_pole * st[OBSERVER_Z] + c.ob_h0 * z0 + c.ob_h1 * z1
-        xn = phi[:, 0] * x[0]  # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1}
-        for j in range(1, n):
-            xn += phi[:, j] * x[j]
-        xn += g0 * a0
-        xn += g1 * a1
-        inside = np.sum(xn * xn, axis=0) < bound * bound
-        if not inside.all():  # a variant that left the bound stops
-            dead = alive & ~inside
-            samples[dead] = k + 1
-            alive &= ~dead
-        if not alive.all():  # (a stopped variant's state is held at 0)
-            xn[:, ~alive] = 0.0
-        x = xn
-    metrics_finish(acc, ALL, ms, K, time[min(ms.step_index, K - 1)], metrics, ALL)
-
-
-def _numba_lanes(
+def _run_blocks(
     batch: PlantBatch,
     delay: FloatArray,
     outputs: tuple[int, int, int],
@@ -153,16 +58,21 @@ def _numba_lanes(
     applied: FloatArray,
     metrics: FloatArray,
     samples: IntArray,
-    threads: int,
+    threads: int | None,
 ) -> FloatArray:
-    """The compiled :func:`~auvdepth.simulation.loop.run_loop` over blocks of variants (padded
-    to whole blocks with copies of variant 0), the blocks on ``threads`` threads; returns the
-    envelopes. A block's plants are discretised in its thread (scipy's expm holds the GIL,
-    the compiled loop releases it: the two overlap); each plant's ZOH is its own."""
+    """:func:`~auvdepth.simulation.loop.run_loop` over blocks of variants; returns the
+    envelopes of the blocks.
+
+    ``threads=None``: the interpreted loop over one block of every variant (numpy runs the
+    lanes). Else the compiled loop over blocks of at most LANES variants (padded to whole
+    blocks with copies of variant 0) on ``threads`` threads. A block's plants are
+    discretised in its thread (scipy's expm holds the GIL, the compiled loop releases it:
+    the two overlap); each plant's ZOH is its own.
+    """
     from concurrent.futures import ThreadPoolExecutor
 
     N, n = batch.B.shape
-    blocks = max(1, -(-N // LANES))  # lanes of a block stay in cache
+    blocks = 1 if threads is None else max(1, -(-N // LANES))
     width = -(-N // blocks)
     flat = np.concatenate([np.arange(N), np.zeros(blocks * width - N, dtype=np.int64)])
     slots = np.where(np.arange(blocks * width) < N, keep_slot[flat], -1).reshape(blocks, width)
@@ -173,6 +83,7 @@ def _numba_lanes(
     block_metrics = np.empty((blocks, width, metrics.shape[1]))
     block_samples = np.empty((blocks, width), dtype=np.int64)
     no_states, no_rows = np.zeros((0, K, n)), np.zeros((0, K))
+    loop = run_loop if threads is None else run_loop_compiled
 
     def run_block(b: int) -> None:
         i = lane[b]
@@ -184,14 +95,18 @@ def _numba_lanes(
             LINEAR, *outputs, d.delay_steps, d.delay_fraction, setup.dt, phi, g0, g1,
             np.zeros((0, n)), np.zeros((0, 0)), np.zeros(0), setup.divergence_bound,
         )  # fmt: skip
-        run_loop_compiled(  # type: ignore[misc]
+        loop(  # type: ignore[misc]
             plant, setup.coeffs, setup.reference, setup.raw_reference, setup.time, ms, None,
             np.zeros((n, width)), slots[b], no_states, depth, no_rows, applied, no_rows,
             envelope[b], block_metrics[b], block_samples[b],
         )  # fmt: skip
 
-    with one_blas_thread(), ThreadPoolExecutor(max_workers=threads) as pool:
-        list(pool.map(run_block, range(blocks)))
+    with one_blas_thread():
+        if threads is None:
+            run_block(0)
+        else:
+            with ThreadPoolExecutor(max_workers=threads) as pool:
+                list(pool.map(run_block, range(blocks)))
     metrics[:] = block_metrics.reshape(-1, metrics.shape[1])[:N]
     samples[:] = block_samples.reshape(-1)[:N]
     return envelope
@@ -300,19 +215,11 @@ def simulate_batch(
     metrics = np.empty((N, len(_STEP_METRICS)))
     samples = np.empty(N, dtype=np.int64)
     depth, stern = np.full((2, keep_idx.size, K), np.nan)
-    envelope = np.empty((1, 2, K))
-    envelope[:, 0], envelope[:, 1] = np.inf, -np.inf
     with np.errstate(all="ignore"):  # diverged lanes give inf and nan until they stop
-        if chosen == "numpy":
-            disc = discretize_batch(batch.A, batch.B, setup.dt, delay)
-            _numpy_lanes(
-                disc, outputs, setup, ms, keep_slot, depth, stern, envelope, metrics, samples
-            )
-        else:
-            envelope = _numba_lanes(
-                batch, delay, outputs, setup, ms, keep_slot, depth, stern, metrics, samples,
-                int(threads),
-            )  # fmt: skip
+        envelope = _run_blocks(
+            batch, delay, outputs, setup, ms, keep_slot, depth, stern, metrics, samples,
+            None if chosen == "numpy" else int(threads),
+        )  # fmt: skip
     diverged = samples < K
     metrics[diverged] = np.nan
     env_min = envelope[:, 0].min(axis=0)

@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from auvdepth.jit import compiled, jitable, python_only, select
+from auvdepth.jit import compiled, jitable, lane_columns, lanes, python_only, select
 from auvdepth.models.nonlinear import depth_plane_rhs
 from auvdepth.simulation.metrics import (
     N_ACCUMULATORS,
@@ -151,8 +151,8 @@ def control_step(
     measured and the (pre-filtered) commanded depth [m], ``pitch`` and ``rate`` the
     measured theta [rad] and q [rad/s] (used by a cascade only): scalars, or arrays over
     the lanes with ``i = slice(None)`` (the same code, vectorised by numpy). Every state is
-    written on every call and the options pick values (:func:`~auvdepth.jit.select`), so
-    that the compiled loop over lanes has no branches.
+    read and written on every call and the options only pick values, so that the compiled
+    loop over lanes runs several lanes at a time.
     """
     e = r - y
     s = select(c.on_error, e, -y)
@@ -161,30 +161,35 @@ def control_step(
     st[_S, i] = s
     u = c.kp * e + st[_I, i] + d
     ie = c.ki_dt * e
-    # a cascade: u is the pitch command of the inner loop, limited to +-pitch_limit
+    # a cascade: u is the pitch command of the inner loop, limited to +-pitch_limit (the
+    # states are read and written whatever the options, which pick values only)
     tc = np.minimum(np.maximum(u, -c.pitch_limit), c.pitch_limit)
     st[_C, i] = tc
-    outer = _integral_step(c.anti_windup, c.tracking_gain, ie, tc, u)
-    ep = tc - pitch
-    u = select(c.cascade, c.pitch_kp * ep + st[_J, i] - c.pitch_kd * rate, u)
-    ie = select(c.cascade, c.pitch_ki_dt * ep, ie)
+    inner_integral, v_prev, y_prev, z = st[_J, i], st[_V, i], st[_Y, i], st[_Z, i]
+    outer = ie
+    if c.cascade:
+        outer = _integral_step(c.anti_windup, c.tracking_gain, ie, tc, u)
+        ep = tc - pitch
+        u = c.pitch_kp * ep + inner_integral - c.pitch_kd * rate
+        ie = c.pitch_ki_dt * ep
     # the disturbance observer (its filter stays at rest when it is off)
-    v = c.ob_y_pole * st[_V, i] + c.ob_y_prev * st[_Y, i] + c.ob_y_now * y
+    v = c.ob_y_pole * v_prev + c.ob_y_prev * y_prev + c.ob_y_now * y
     st[_V, i] = v
     st[_Y, i] = y
-    u = select(c.observer, u - ((y - v) * c.ob_inv_gain_tc - st[_Z, i]), u)
+    if c.observer:
+        u = u - ((y - v) * c.ob_inv_gain_tc - z)
     # the stern-plane actuator: the travel limit on the lag's state, a_k = clip(lag(u_k)),
     # or on the command, a_k = lag(clip(u_k)); w is the limited command
     a_prev = st[_A, i]
     lo = np.maximum(a_prev - c.rate_band, -c.saturation)
     hi = np.minimum(a_prev + c.rate_band, c.saturation)
-    free = select(c.beta == 1.0, u, a_prev + c.beta * (u - a_prev))
-    a_state = np.minimum(np.maximum(free, lo), hi)
-    w_state = select(a_state == free, u, a_prev + (a_state - a_prev) / c.beta)
-    w_command = np.minimum(np.maximum(u, lo), hi)
-    a_command = select(c.beta == 1.0, w_command, a_prev + c.beta * (w_command - a_prev))
-    w = select(c.limit_on_state, w_state, w_command)
-    a = select(c.limit_on_state, a_state, a_command)
+    if c.limit_on_state:
+        free = select(c.beta == 1.0, u, a_prev + c.beta * (u - a_prev))
+        a = np.minimum(np.maximum(free, lo), hi)
+        w = select(a == free, u, a_prev + (a - a_prev) / c.beta)
+    else:
+        w = np.minimum(np.maximum(u, lo), hi)
+        a = select(c.beta == 1.0, w, a_prev + c.beta * (w - a_prev))
     gain = select(c.cascade, c.pitch_tracking_gain, c.tracking_gain)
     inner = _integral_step(c.anti_windup, gain, ie, w, u)
     st[_I, i] += select(c.cascade, outer, inner)
@@ -249,28 +254,28 @@ def advance(
     """x_{k+1} of every lane (columns of ``x``) into ``xn``, with the held inputs
     a_{k-n} = a0 and a_{k-n-1} = a1 of each lane; ``inside[i]`` becomes False for a lane
     that leaves the divergence bound (or whose state is not finite)."""
-    nx, width = x.shape[0], min(inside.shape[0], LANES)
+    nx, width = x.shape[0], min(inside.shape[0], x.shape[1])
     if plant.kind == LINEAR:  # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1} + load_k
         phi, g0, g1, load = plant.phi, plant.gamma0, plant.gamma1, plant.load  # (hoisted)
         fractional = plant.delay_fraction.max() > 0.0  # else gamma1 = 0
         norm2 = np.zeros(width)
         for r in range(nx):
-            for li in range(width):
+            for li in lanes(width):
                 xn[r, li] = phi[r, 0, li] * x[0, li]
             for j in range(1, nx):
-                for li in range(width):
+                for li in lanes(width):
                     xn[r, li] += phi[r, j, li] * x[j, li]
-            for li in range(width):
+            for li in lanes(width):
                 xn[r, li] += g0[r, li] * a0[li]
             if fractional:
-                for li in range(width):
+                for li in lanes(width):
                     xn[r, li] += g1[r, li] * a1[li]
             if load.shape[0] > 0:
-                for li in range(width):
+                for li in lanes(width):
                     xn[r, li] += load[k, r]
-            for li in range(width):
+            for li in lanes(width):
                 norm2[li] += xn[r, li] * xn[r, li]
-        for li in range(width):
+        for li in lanes(width):
             inside[li] = norm2[li] < plant.bound * plant.bound  # also False for inf and nan
         return
     for li in range(width):
@@ -326,27 +331,29 @@ def run_loop(
     """
     n_samples = reference.shape[0]
     nx, width = x0.shape
-    if width > LANES:
+    cols = lane_columns(width, LANES)
+    if width > cols:
         raise ValueError("run_loop takes at most LANES lanes per call")
-    width = min(width, LANES)  # (so the compiler knows the bound too)
+    width = min(width, cols)  # (so the compiler knows the bound too)
     out = plant.output_index
     nq = c.ob_delay_steps
     size = max(int(plant.delay_steps.max()), nq) + 2
-    ring = np.zeros((size, LANES))  # a_{k - size + 1} ... a_k of each lane
-    x = np.zeros((nx, LANES))
+    ring = np.zeros((size, cols))  # a_{k - size + 1} ... a_k of each lane
+    column = np.arange(cols)
+    x = np.zeros((nx, cols))
     x[:, :width] = x0
     xn = np.zeros_like(x)
-    a0, a1 = np.zeros(LANES), np.zeros(LANES)
-    y_k, u_k, a_k = np.zeros(LANES), np.zeros(LANES), np.zeros(LANES)  # this sample's
-    st = np.zeros((N_CONTROLLER_STATES, LANES))
-    acc = np.empty((N_ACCUMULATORS, LANES))
+    a0, a1 = np.zeros(cols), np.zeros(cols)
+    y_k, u_k, a_k = np.zeros(cols), np.zeros(cols), np.zeros(cols)  # this sample's
+    st = np.zeros((N_CONTROLLER_STATES, cols))
+    acc = np.empty((N_ACCUMULATORS, cols))
     metrics_start(acc)
     alive = np.ones(width, dtype=np.bool_)
     all_alive = True
     inside = np.ones(width, dtype=np.bool_)
     steps = plant.delay_steps
     kept = np.flatnonzero(keep_slot >= 0)
-    for li in range(width):
+    for li in lanes(width):
         st[_S, li] = -x[out, li]  # before t_0 the command is 0: both derivative signals -y_0
         samples[li] = n_samples
     slot = -1  # ring[slot] holds a_k
@@ -354,7 +361,7 @@ def run_loop(
         t = time[k]
         t_prev = time[k - 1] if k > 0 else t
         slot = slot + 1 if slot + 1 < size else 0
-        for li in range(width):  # measure, the law
+        for li in lanes(width):  # measure, the law
             y_k[li] = x[out, li]
             pitch = x[plant.pitch_index, li] if plant.pitch_index >= 0 else 0.0
             rate = x[plant.rate_index, li] if plant.rate_index >= 0 else 0.0
@@ -362,65 +369,63 @@ def run_loop(
             ring[slot, li] = a_k[li]
         if metrics.shape[0] > 0:
             e = raw_reference[k]
-            for li in range(width):
+            for li in lanes(width):
                 metrics_update(acc, li, ms, k, t, t_prev, y_k[li], e - y_k[li], a_k[li])
         if envelope.shape[0] > 0:  # (a stopped lane's depth is held at 0: left out)
             lo, hi = envelope[0, k], envelope[1, k]
-            for li in range(width):
-                lo = min(lo, y_k[li] if alive[li] else lo)
-                hi = max(hi, y_k[li] if alive[li] else hi)
-            envelope[0, k], envelope[1, k] = lo, hi
-        for lane in kept:  # the kept series, while the lane is alive
-            if alive[lane]:
-                row = keep_slot[lane]
-                if states.shape[0] > 0:
-                    for j in range(nx):
-                        states[row, k, j] = x[j, lane]
-                if depth.shape[0] > 0:
-                    depth[row, k] = y_k[lane]
-                if command.shape[0] > 0:
-                    command[row, k] = u_k[lane]
-                if applied.shape[0] > 0:
-                    applied[row, k] = a_k[lane]
-                if pitch_command.shape[0] > 0:  # a cascade's theta_c
-                    pitch_command[row, k] = st[_C, lane]
+            for li in lanes(width):
+                lo = np.minimum(lo, select(alive[li], y_k[li], lo))
+                hi = np.maximum(hi, select(alive[li], y_k[li], hi))
+            envelope[0, k], envelope[1, k] = np.min(lo), np.max(hi)
+        for lane in lanes(kept.shape[0]):  # the kept series, while the lane is alive
+            i, row = kept[lane], keep_slot[kept[lane]]
+            if states.shape[0] > 0:
+                for j in range(nx):
+                    states[row, k, j] = select(alive[i], x[j, i], states[row, k, j])
+            if depth.shape[0] > 0:
+                depth[row, k] = select(alive[i], y_k[i], depth[row, k])
+            if command.shape[0] > 0:
+                command[row, k] = select(alive[i], u_k[i], command[row, k])
+            if applied.shape[0] > 0:
+                applied[row, k] = select(alive[i], a_k[i], applied[row, k])
+            if pitch_command.shape[0] > 0:  # a cascade's theta_c
+                pitch_command[row, k] = select(alive[i], st[_C, i], pitch_command[row, k])
         if k == n_samples - 1:
             break
         # the delayed inputs a_{k-n}, a_{k-n-1} from the ring (holding 0 where not yet
         # written: it is longer than every delay by 2), and the observer's z_{k+1} =
         # q z_k + h0 a_{k-m} + h1 a_{k-m-1}
-        for li in range(width):
+        for li in lanes(width):
             j0 = slot - steps[li]
             j0 = select(j0 < 0, j0 + size, j0)
-            a0[li] = ring[j0, li]
-            a1[li] = ring[select(j0 > 0, j0 - 1, size - 1), li]
+            a0[li] = ring[j0, column[li]]
+            a1[li] = ring[select(j0 > 0, j0 - 1, size - 1), column[li]]
         if c.observer:
             j0 = slot - nq
             j0 = select(j0 < 0, j0 + size, j0)
             j1 = select(j0 > 0, j0 - 1, size - 1)
-            for li in range(width):
+            for li in lanes(width):
                 st[_Z, li] = (
                     c.ob_u_pole * st[_Z, li] + c.ob_h0 * ring[j0, li] + c.ob_h1 * ring[j1, li]
                 )
         advance(plant, hook, x, xn, a0, a1, k, t, inside)
         if not inside.all():  # a lane that left the bound stops
-            for li in range(width):
-                if alive[li] and not inside[li]:
-                    alive[li] = False
-                    samples[li] = k + 1
+            for li in lanes(width):
+                samples[li] = select(alive[li] & np.logical_not(inside[li]), k + 1, samples[li])
+                alive[li] = alive[li] & inside[li]
             if not alive.any():
                 break
             all_alive = False
         if not all_alive:  # (a stopped lane's state is held at 0)
-            for li in range(width):
-                if not alive[li]:
-                    for j in range(nx):
-                        xn[j, li] = 0.0
+            for li in lanes(width):
+                for j in range(nx):
+                    xn[j, li] = select(alive[li], xn[j, li], 0.0)
         x, xn = xn, x
-    if metrics.shape[0] > 0:
-        for li in range(width):
-            m = samples[li]
-            metrics_finish(acc, li, ms, m, time[min(ms.step_index, m - 1)], metrics, li)
+    if metrics.shape[0] > 0:  # (a lane that stopped early has no metrics: NaN in the batch)
+        for li in lanes(width):
+            metrics_finish(
+                acc, li, ms, n_samples, time[min(ms.step_index, n_samples - 1)], metrics, li
+            )
 
 
 #: The compiled loop (None without numba); it releases the GIL, so threads run it in parallel.
