@@ -91,39 +91,35 @@ def jitable(fn: F | None = None, *, inline: bool = False) -> Any:
 
 
 def select(cond: Any, a: Any, b: Any) -> Any:
-    """``a`` where ``cond`` else ``b``: ``np.where`` for arrays, a conditional for scalars
-    (compiled code gets the scalar conditional too, as a float rather than a 0-d array)."""
+    """``a`` where ``cond`` else ``b``: ``np.where`` for arrays, a conditional for scalars.
+
+    Compiled code takes a boolean ``cond`` and numbers ``a``, ``b`` (both evaluated) and gets
+    one branch-free select of the two.
+    """
     if isinstance(cond, (bool, np.bool_)):
         return a if cond else b
     return np.where(cond, a, b)
 
 
 if numba is not None:
-    from numba.extending import intrinsic
+    from numba.extending import lower_builtin, type_callable
 
-    @intrinsic
-    def _pick(typingctx, cond, a, b):  # type: ignore[no-untyped-def]  # numba's signature
-        # one LLVM ``select`` (no branch): loops over lanes stay free of control flow
-        kind = typingctx.unify_types(a, b)
-        if not isinstance(kind, (numba.types.Number, numba.types.Boolean)):
+    @type_callable(select)
+    def _select_type(context):  # type: ignore[no-untyped-def]  # numba's signature
+        def typer(cond, a, b):  # type: ignore[no-untyped-def]
+            kind = context.unify_types(a, b)
+            if isinstance(cond, numba.types.Boolean) and isinstance(kind, numba.types.Number):
+                return kind
             return None
 
-        def codegen(context, builder, sig, args):  # type: ignore[no-untyped-def]
-            x = context.cast(builder, args[1], sig.args[1], kind)
-            y = context.cast(builder, args[2], sig.args[2], kind)
-            return builder.select(args[0], x, y)
+        return typer
 
-        return kind(cond, a, b), codegen
-
-    @overload(select, inline="always")
-    def _select(cond, a, b):  # type: ignore[no-untyped-def]  # numba compares the signatures
-        if isinstance(cond, numba.types.Boolean):
-            if isinstance(a, (numba.types.Number, numba.types.Boolean)) and isinstance(
-                b, (numba.types.Number, numba.types.Boolean)
-            ):
-                return lambda cond, a, b: _pick(cond, a, b)
-            return lambda cond, a, b: a if cond else b
-        return lambda cond, a, b: np.where(cond, a, b)
+    @lower_builtin(select, numba.types.Boolean, numba.types.Number, numba.types.Number)
+    def _select_lower(context, builder, sig, args):  # type: ignore[no-untyped-def]
+        # one LLVM ``select`` (no branch, no call): loops over lanes stay free of control flow
+        x = context.cast(builder, args[1], sig.args[1], sig.return_type)
+        y = context.cast(builder, args[2], sig.args[2], sig.return_type)
+        return builder.select(args[0], x, y)
 
 
 def lanes(width: int) -> Any:
