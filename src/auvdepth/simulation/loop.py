@@ -16,9 +16,10 @@ output is held over [t_k, t_{k+1})):
    for a fractional delay;
 5. stop when the state leaves the divergence bound.
 
-:func:`run_loop` is this loop. It is plain Python over scalars; the same functions also
-run, unchanged, over arrays of lanes (the numpy batch, :mod:`auvdepth.simulation.batch`),
-and numba compiles them as they stand (:func:`auvdepth.jit.compiled`). Every simulator
+:func:`run_loop` is this loop, plain Python that numba compiles as it stands
+(:func:`auvdepth.jit.compiled`). Its loops over lanes take one lane per pass when compiled
+and, interpreted, all the lanes at once as numpy arrays (:func:`auvdepth.jit.lanes`): the
+numpy batch (:mod:`auvdepth.simulation.batch`) is the same function. Every simulator
 (linear, with observer, nonlinear, batched) calls it; they differ only in the plant.
 """
 
@@ -316,8 +317,8 @@ def run_loop(
     metrics: FloatArray,
     samples: IntArray,
 ) -> None:
-    """The closed loop of every lane i of ``plant`` (a column of its arrays, at most
-    :data:`LANES` of them).
+    """The closed loop of every lane i of ``plant`` (a column of its arrays; compiled, at
+    most :data:`LANES` of them).
 
     Each lane starts from ``x0[:, i]`` (nx, lanes) and runs the same arithmetic whatever
     the other lanes (the samples are the outer loop, the lanes the inner one); it stops
