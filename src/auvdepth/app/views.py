@@ -568,6 +568,22 @@ def _line(x: Any, y: Any, name: str, colour: str, **extra: Any) -> dict[str, Any
     }
 
 
+def _limit_lines(t: list[float], deg: float, label: str, yaxis: str) -> list[dict[str, Any]]:
+    # the limits +-deg over the record, one legend entry
+    return [
+        _line(
+            t,
+            [sign * deg, sign * deg],
+            f"{label} ±{deg:.4g} deg",
+            "#444444",
+            line={"dash": "dashdot", "width": 1},
+            yaxis=yaxis,
+            showlegend=sign > 0,
+        )
+        for sign in (1.0, -1.0)
+    ]
+
+
 def _layout(title: str, **axes: Any) -> dict[str, Any]:
     return {
         "title": {"text": title, "font": {"size": 14}},
@@ -619,20 +635,8 @@ def step_figure(ev: Evaluation) -> dict[str, Any]:
                 showlegend=False,
             )
         )
-    limit = math.degrees(ev.travel_limit)
     t = [float(first.time[0]), float(first.time[-1])]
-    for sign in (1.0, -1.0):
-        data.append(
-            _line(
-                t,
-                [sign * limit, sign * limit],
-                f"travel limit ±{limit:.4g} deg",
-                "#444444",
-                line={"dash": "dashdot", "width": 1},
-                yaxis="y2",
-                showlegend=sign > 0,
-            )
-        )
+    data += _limit_lines(t, math.degrees(ev.travel_limit), "travel limit", "y2")
     title = f"Step of {ev.state.step:g} m on the {_PLANT_NAMES[ev.state.plant]}"
     depth = {"title": {"text": "depth z [m] (down)"}, "autorange": "reversed"}
     stern = {"title": {"text": "stern plane [deg]"}}
@@ -694,19 +698,7 @@ def _pitch_lines(ev: Evaluation, t: list[float]) -> list[dict[str, Any]]:
             )
     limit = ev.design.gains.pitch_limit if isinstance(ev.design, Cascade) else None
     if limit is not None:
-        deg = math.degrees(limit)
-        for sign in (1.0, -1.0):
-            data.append(
-                _line(
-                    t,
-                    [sign * deg, sign * deg],
-                    f"pitch-command limit ±{deg:.4g} deg",
-                    "#444444",
-                    line={"dash": "dashdot", "width": 1},
-                    yaxis="y3",
-                    showlegend=sign > 0,
-                )
-            )
+        data += _limit_lines(t, math.degrees(limit), "pitch-command limit", "y3")
     return data
 
 
