@@ -30,6 +30,19 @@ COMMANDS: dict[str, str] = {
 }
 
 
+def _servo(args: argparse.Namespace) -> dict[str, Any]:
+    """The servo options as :class:`~auvdepth.simulation.inputs.LoopSettings` fields [rad,
+    rad/s, s]; ``'vehicle'`` where not given."""
+    rate = args.rate_limit_deg_s
+    return {
+        "saturation": _saturation(args.saturation_deg),
+        "rate_limit": None if rate is None else math.radians(rate),
+        "actuator_time_constant": "vehicle"
+        if args.actuator_time_constant is None
+        else args.actuator_time_constant,
+    }
+
+
 def _saturation(text: str | None) -> Any:
     """``--saturation-deg``: degrees, or ``none`` for no limit (None); not given: the
     vehicle's (``'vehicle'``)."""
@@ -131,11 +144,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         steps=tuple(args.steps),
         t_end=args.t_end,
         dt=args.dt,
-        saturation=_saturation(args.saturation_deg),
-        rate_limit=None if args.rate_limit_deg_s is None else math.radians(args.rate_limit_deg_s),
-        actuator_time_constant="vehicle"
-        if args.actuator_time_constant is None
-        else args.actuator_time_constant,
+        **_servo(args),
         tolerance=tolerance,
         require_agreement=args.require_agreement,
         speeds=args.speeds,
@@ -184,16 +193,7 @@ def _verify_cascade(args: argparse.Namespace, tolerance: float, say: Any) -> int
         design,
         steps=tuple(args.steps),
         t_end=args.t_end,
-        settings=LoopSettings(
-            dt=args.dt,
-            saturation=_saturation(args.saturation_deg),
-            rate_limit=None
-            if args.rate_limit_deg_s is None
-            else math.radians(args.rate_limit_deg_s),
-            actuator_time_constant="vehicle"
-            if args.actuator_time_constant is None
-            else args.actuator_time_constant,
-        ),
+        settings=LoopSettings(dt=args.dt, **_servo(args)),
         tolerance=tolerance,
         require_agreement=args.require_agreement,
         convention=args.convention,
