@@ -70,7 +70,6 @@ LINEAR, NONLINEAR, EXTERNAL = 0, 1, 2
 # inner (pitch) loop's integral and the pitch command of a cascade
 _I, _D, _S, _A, _V, _Y, _Z, _J, _C = range(9)
 N_CONTROLLER_STATES = 9
-OBSERVER_Z = _Z
 
 
 class LoopCoefficients(NamedTuple):
