@@ -550,6 +550,15 @@ def _roots(p: ArrayLike) -> NDArray[np.complex128]:
 
 
 @jitable
+def _put(out: NDArray[np.float64], at: int, values: NDArray[np.float64]) -> int:
+    # out[at : at + n] = values, returning at + n (a loop: compiled, a slice assignment
+    # brings in the formatting of its shape-mismatch message, seconds of compile time)
+    for k in range(values.size):
+        out[at + k] = values[k]
+    return at + values.size
+
+
+@jitable
 def _energy_and_rate(p: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """E(x) = |p(jw)|^2 and W(x) = E d arg p(jw)/dw, ascending polynomials in x = w^2.
 
@@ -1369,10 +1378,9 @@ def _analyse_rows(
             n_r = n_mag + n_g
             pts = np.empty(2 + m + n_r + n_gain + crossings.size)
             pts[0], pts[1] = w_lo, end
-            pts[2 : 2 + m] = stationary[:m]
-            pts[2 + m : 2 + m + n_r] = roots[:n_r]
-            pts[2 + m + n_r : 2 + m + n_r + n_gain] = gain_w[i, :n_gain]
-            pts[2 + m + n_r + n_gain :] = crossings
+            at = _put(pts, 2, stationary[:m])
+            at = _put(pts, at, roots[:n_r])
+            _put(pts, _put(pts, at, gain_w[i, :n_gain]), crossings)
             kept = 0  # those in [w_lo, end], ascending, once each
             for w in pts:
                 if w_lo <= w <= end:

@@ -341,7 +341,9 @@ def run_loop(
     ring = np.zeros((size, cols))  # a_{k - size + 1} ... a_k of each lane
     column = np.arange(cols)
     x = np.zeros((nx, cols))
-    x[:, :width] = x0
+    for j in range(nx):  # (a loop: a slice assignment compiles a shape check's message)
+        for li in lanes(width):
+            x[j, li] = x0[j, li]
     xn = np.zeros_like(x)
     a0, a1 = np.zeros(cols), np.zeros(cols)
     y_k, u_k, a_k = np.zeros(cols), np.zeros(cols), np.zeros(cols)  # this sample's
