@@ -28,7 +28,11 @@ import time
 
 import numpy as np
 
-from auvdepth.analysis.frequency import batch_stability_margins, stability_margins
+from auvdepth.analysis.frequency import (
+    MIN_COMPILED_LOOPS,
+    batch_stability_margins,
+    stability_margins,
+)
 from auvdepth.jit import default_threads, numba_available
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.transfer import TransferFunctionModel, state_space_coefficients
@@ -69,7 +73,8 @@ def main() -> None:
         f"kp={GAINS.kp}, kd={GAINS.kd}; numba: {'yes' if numba_available() else 'no'}, "
         f"{default_threads()} CPUs; variants and their coefficients {t_models:.2f} s"
     )
-    batch_stability_margins(num[:10], den[:10], GAINS, 0.5)  # compile (or load) the kernels
+    warm = "numba" if numba_available() and n >= MIN_COMPILED_LOOPS else "python"
+    batch_stability_margins(num[:10], den[:10], GAINS, 0.5, backend=warm)  # compile or load
     for delay in (0.0, 0.5):
         t0 = time.perf_counter()
         m = batch_stability_margins(num, den, GAINS, delay)

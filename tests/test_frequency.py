@@ -7,6 +7,7 @@ time simulation of the delayed closed loop written here (method of steps, trapez
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -21,6 +22,7 @@ from hypothesis import strategies as st
 from scipy.optimize import brentq
 
 from auvdepth import ControllerGains, IPDTModel, TransferFunctionModel
+from auvdepth.analysis import frequency
 from auvdepth.analysis.frequency import (
     Margins,
     batch_stability_margins,
@@ -29,6 +31,7 @@ from auvdepth.analysis.frequency import (
     margin_warnings,
     stability_margins,
 )
+from auvdepth.analysis.rational import rational_loop
 from auvdepth.errors import InputError, ModelError
 from auvdepth.models.interop import from_control
 
@@ -738,31 +741,64 @@ def test_batch_margins_to_dict_and_refusals():
 @settings(max_examples=25, deadline=None)
 @given(loop=rational_loops())
 def test_property_interpreted_path_equals_compiled(loop):
-    """Without numba the same Python functions run interpreted (AUVDEPTH_NUMBA=0 here):
-    the same margins to rounding (numba's libm may differ by an ulp), the same crossings
-    and verdict, one loop and a batch. The interpreted run also checks every index, which
-    compiled code does not."""
+    """The same Python functions run compiled by numba or interpreted: the same margins
+    to rounding (numba's libm may differ by an ulp), the same crossings and verdict, one
+    loop and a batch. The interpreted run also checks every index, which compiled code
+    does not."""
     pytest.importorskip("numba")
     controller, plant = loop
-    rows = _batch_rows([plant, plant], controller)
-    num, den, delays = rows
-    compiled = stability_margins(plant, controller, method="exact")
-    compiled_batch = batch_stability_margins(num, den, controller, delays)
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("AUVDEPTH_NUMBA", "0")
-        interpreted = stability_margins(plant, controller, method="exact")
-        interpreted_batch = batch_stability_margins(num, den, controller, delays)
-    for name in (
-        "gain_margin", "phase_margin", "delay_margin", "max_sensitivity",
-        "phase_crossover_frequency", "gain_crossover_frequency",
-    ):  # fmt: skip
-        want = getattr(compiled, name)
-        assert getattr(interpreted, name) == pytest.approx(want, rel=1e-12, nan_ok=True), name
-    assert len(interpreted.all_phase_crossovers) == len(compiled.all_phase_crossovers)
-    assert interpreted.unstable_closed_loop_poles == compiled.unstable_closed_loop_poles
-    assert interpreted.messages == compiled.messages or not compiled.stable
-    np.testing.assert_allclose(interpreted_batch.gain_margin, compiled_batch.gain_margin, 1e-12)
+    num, den, delays = _batch_rows([plant, plant], controller)
+    rl = rational_loop(controller.transfer_function_coefficients(), plant)
+    one = (rl.num[None, :], rl.den[None, :], np.array([rl.delay]), rl.n0, rl.rel_degree)
+    runs = [
+        frequency._analyse(
+            *one, rl.origin_cancellations, listing=True, sensitivity=True, compiled_run=c
+        )
+        for c in (True, False)
+    ]
+    # the frequency of Ms, where |1 + L| is stationary, is set only to about the square
+    # root of the rounding of |1 + L| (a flat minimum): compared to 1e-7, the rest to 1e-12
+    ms_w = frequency._MS_W
+    np.testing.assert_allclose(runs[1].result[:, ms_w], runs[0].result[:, ms_w], rtol=1e-7)
+    runs[0].result[:, ms_w] = runs[1].result[:, ms_w]
+    for f in dataclasses.fields(runs[0]):  # the crossings listed, margins, Ms
+        a, b = getattr(runs[0], f.name), getattr(runs[1], f.name)
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=0.0, equal_nan=True, err_msg=f.name)
+    compiled_batch = batch_stability_margins(num, den, controller, delays, backend="numba")
+    interpreted_batch = batch_stability_margins(num, den, controller, delays, backend="python")
+    for name in ("gain_margin", "phase_margin", "delay_margin"):
+        np.testing.assert_allclose(
+            getattr(interpreted_batch, name), getattr(compiled_batch, name), 1e-12
+        )
     np.testing.assert_array_equal(interpreted_batch.stable, compiled_batch.stable)
+    np.testing.assert_array_equal(interpreted_batch.failed, compiled_batch.failed)
+
+
+def test_batch_backend_by_size(monkeypatch):
+    """'auto' analyses a batch interpreted below MIN_COMPILED_LOOPS loops (no compile
+    for a small study) and compiled from there on; the choice is reported by which
+    function ran, and 'numba' without numba is refused with the fix."""
+    pytest.importorskip("numba")
+    ran = []
+    real = frequency._analyse
+
+    def spy(*args, **kwargs):
+        ran.append(kwargs["compiled_run"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(frequency, "_analyse", spy)
+    n = frequency.MIN_COMPILED_LOOPS
+    c = ControllerGains(kp=0.2236, kd=0.3401)
+    small = batch_stability_margins([[1.47]] * (n - 1), [[1.0, 0.0]] * (n - 1), c, 0.5)
+    big = batch_stability_margins([[1.47]] * n, [[1.0, 0.0]] * n, c, 0.5)
+    assert ran == [False, True]
+    assert np.all(small.gain_margin == pytest.approx(1.988571, abs=5e-7))
+    np.testing.assert_allclose(big.gain_margin[: n - 1], small.gain_margin, rtol=1e-12)
+    monkeypatch.setenv("AUVDEPTH_NUMBA", "0")
+    with pytest.raises(InputError, match="needs the numba package"):
+        batch_stability_margins([[1.47]], [[1.0, 0.0]], c, 0.5, backend="numba")
+    with pytest.raises(InputError, match="backend must be"):
+        batch_stability_margins([[1.47]], [[1.0, 0.0]], c, 0.5, backend="gpu")
 
 
 # ----------------------------------------------------- python-control's conventions, w = 0

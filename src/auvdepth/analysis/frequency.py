@@ -18,8 +18,9 @@ Three paths compute the margins:
   method with bisection, then polished on L(jw) itself. Ms is searched only where
   |1 + L| >= |1 - |L|| lets it be. All polynomial roots of a loop come from one call of
   numpy's eigenvalue solver on companion matrices; the rest runs loop by loop in plain
-  Python functions that numba compiles when installed. :func:`batch_stability_margins`
-  does this for many plants at once.
+  Python functions, which numba compiles for a large batch
+  (:func:`batch_stability_margins` does this for many plants at once; a single loop
+  runs interpreted, in about a millisecond).
 * The reference (``method='grid'``), which checks the exact path: a vectorised
   logarithmic grid (plus a linear grid that resolves the delay's phase, and extra points
   at lightly damped poles and zeros) brackets every phase crossover, which is then
@@ -55,7 +56,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from auvdepth.analysis.rational import RationalLoop, horner, polynomial_products, rational_loop
 from auvdepth.errors import InputError, ModelError
-from auvdepth.jit import compiled, default_threads, jitable, numba_available
+from auvdepth.jit import check_backend, compiled, default_threads, jitable
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.interop import PlantLike, as_plant, is_control_system, rational_coefficients
 from auvdepth.models.ipdt import IPDTModel
@@ -71,6 +72,7 @@ __all__ = [
     "COMMON_MAX_SENSITIVITY",
     "COMMON_PHASE_MARGIN",
     "MARGINAL_TOLERANCE",
+    "MIN_COMPILED_LOOPS",
     "BatchMargins",
     "ControllerLike",
     "Margins",
@@ -102,6 +104,11 @@ COMMON_MAX_SENSITIVITY = 2.0
 MARGINAL_TOLERANCE = 1e-10
 #: at most this many phase crossovers of a delayed loop are computed and listed
 _MAX_PHASE_CROSSOVERS = 100
+#: Loops from which :func:`batch_stability_margins` runs the analysis compiled (numba) by
+#: default. Interpreted it takes about 0.3 ms a loop; compiled, about 20 us, after a first
+#: compile of about 10 s (later loaded from numba's cache in about 0.5 s). Below this the
+#: interpreted run is the quicker one, and a single loop is always analysed interpreted.
+MIN_COMPILED_LOOPS = 4096
 
 
 # ------------------------------------------------------------------------ the result
@@ -1419,10 +1426,11 @@ def _analyse(
     *,
     listing: bool,
     sensitivity: bool,
+    compiled_run: bool = False,
 ) -> _Analysis:
     """Analyse loops of one structure (rows of :class:`RationalLoop` coefficients): their
     companion blocks (:func:`_polynomials`), the eigenvalues of all of them in one numpy
-    call, then :func:`_analyse_rows`; compiled when numba is available."""
+    call, then :func:`_analyse_rows`; compiled if ``compiled_run``."""
     n = num.shape[0]
     deg_num, deg_den = num.shape[1] - 1, den.shape[1] - 1
     most = max(deg_num, deg_den)
@@ -1438,7 +1446,6 @@ def _analyse(
     blocks = np.zeros((n, _BLOCKS, k, k))
     gain = np.zeros((n, max(num.shape[1], den.shape[1]) + 1))
     trailing = np.zeros((n, _BLOCKS), dtype=np.int64)
-    compiled_run = numba_available()
     prepare: Callable[..., None] = _polynomials_rows
     run: Callable[..., None] = _analyse_rows
     if compiled_run and _polynomials_rows_compiled and _analyse_rows_compiled:
@@ -1869,19 +1876,21 @@ def _batch_results(
     rel_degree: int,
     cancellations: int,
     threads: int,
+    compiled_run: bool,
 ) -> NDArray[np.float64]:
     """The result rows (_GM ...) of loops of one structure, in chunks of :data:`_CHUNK`,
-    the chunks on ``threads`` threads (the compiled code and LAPACK release the GIL)."""
+    compiled: the chunks on ``threads`` threads (the compiled code and LAPACK release the
+    GIL)."""
 
     def chunk(a: int) -> NDArray[np.float64]:
         b = a + _CHUNK
         return _analyse(
             num[a:b], den[a:b], delay[a:b], n0, rel_degree, cancellations,
-            listing=False, sensitivity=False,
+            listing=False, sensitivity=False, compiled_run=compiled_run,
         ).result  # fmt: skip
 
     starts = range(0, num.shape[0], _CHUNK)
-    if threads <= 1 or len(starts) == 1 or not numba_available():
+    if threads <= 1 or len(starts) == 1 or not compiled_run:
         return np.concatenate([chunk(a) for a in starts])
     from concurrent.futures import ThreadPoolExecutor
 
@@ -1901,6 +1910,7 @@ def batch_stability_margins(
     delays: ArrayLike = 0.0,
     *,
     threads: int | None = None,
+    backend: str = "auto",
 ) -> BatchMargins:
     """Gain, phase and delay margins and the stability verdict of many plants at once.
 
@@ -1920,8 +1930,13 @@ def batch_stability_margins(
     delays : array_like, shape (n,) or float
         Plant delays d_i [s], 0 <= d_i <= 1e4.
     threads : int, optional
-        Threads for the compiled analysis (default: the CPUs this process may use; one
-        without numba).
+        Threads for the compiled analysis (default: the CPUs this process may use); the
+        interpreted one runs on one.
+    backend : {'auto', 'numba', 'python'}
+        The analysis compiled by numba or interpreted: the same functions and the same
+        margins to rounding. ``'auto'`` compiles from :data:`MIN_COMPILED_LOOPS` plants on
+        (below that the interpreted run is quicker than a first compile) when numba is
+        installed.
 
     Returns
     -------
@@ -1932,7 +1947,8 @@ def batch_stability_margins(
     ------
     InputError
         Coefficients or delays that are not finite or out of range, shapes that do not
-        match, a controller gain above 1e12 in magnitude.
+        match, a controller gain above 1e12 in magnitude, an unknown ``backend`` or
+        ``'numba'`` without numba installed.
     ModelError
         A plant whose loop is improper, or whose denominator is identically zero.
 
@@ -1983,6 +1999,8 @@ def batch_stability_margins(
     d = np.broadcast_to(d, (n,)).astype(float)
     if not np.all(np.isfinite(d) & (d >= 0.0) & (d <= DELAY.high)):
         raise InputError(f"delays must be in 0 .. {DELAY.high:g} s (finite)")
+    chosen = check_backend(backend, "python")
+    compiled_run = chosen == "numba" and (backend == "numba" or n >= MIN_COMPILED_LOOPS)
     if threads is None:
         threads = default_threads()
     elif isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
@@ -2031,7 +2049,14 @@ def batch_stability_margins(
             )
             den = den[:, off_d : off_d + rep.den.size]
             res = _batch_results(
-                num, den, d[rows], rep.n0, rep.rel_degree, rep.origin_cancellations, threads
+                num,
+                den,
+                d[rows],
+                rep.n0,
+                rep.rel_degree,
+                rep.origin_cancellations,
+                threads,
+                compiled_run,
             )
             h = res[:, _H]
             out["high_frequency_gain"][rows] = h

@@ -207,7 +207,7 @@ def _variant_margins(
     out = {name: np.full(count, np.nan) for name in _MARGIN_FIELDS}
     if count == 0 or not _margins_available():
         return out, 0
-    from auvdepth.analysis.frequency import batch_stability_margins
+    from auvdepth.analysis.frequency import MIN_COMPILED_LOOPS, batch_stability_margins
 
     gains: Any = s.gains
     tau = float(s.loop.servo.time_constant)
@@ -230,10 +230,14 @@ def _variant_margins(
         lagged[:, 1:] += den
         num = np.hstack([np.zeros((num.shape[0], 1)), num])
         den = lagged
+    # compiled or not by the size of the study, not of the chunk (the same choice for
+    # every chunk, wherever it runs)
+    big = s.backend == "numba" and s.margin_samples >= MIN_COMPILED_LOOPS
     try:
         m = batch_stability_margins(
-            num, den, gains, plants.input_delay[:count] + s.loop.extra_delay, threads=s.threads
-        )
+            num, den, gains, plants.input_delay[:count] + s.loop.extra_delay,
+            threads=s.threads, backend="numba" if big else "python",
+        )  # fmt: skip
     except (AuvdepthError, ArithmeticError, ValueError):
         return out, count
     for name in ("gain_margin", "phase_margin", "delay_margin"):
@@ -517,7 +521,9 @@ def robustness_study(
         Trajectories kept (variants 0 .. keep - 1) for the envelope plot.
     margin_samples : int, optional
         Variants (0 .. margin_samples - 1) whose stability margins are computed; all of
-        them by default (about 25 us each with numba), 0 for none.
+        them by default, 0 for none. About 0.3 ms each, or 25 us compiled by numba,
+        which the numba backend does from
+        :data:`~auvdepth.analysis.frequency.MIN_COMPILED_LOOPS` of them on.
     backend : {'auto', 'numba', 'numpy'}
         Batch kernel.
     threads : int, optional
