@@ -18,9 +18,8 @@ Three paths compute the margins:
   method with bisection, then polished on L(jw) itself. Ms is searched only where
   |1 + L| >= |1 - |L|| lets it be. All polynomial roots of a loop come from one call of
   numpy's eigenvalue solver on companion matrices; the rest runs loop by loop in plain
-  Python functions, which numba compiles for a large batch
-  (:func:`batch_stability_margins` does this for many plants at once; a single loop
-  runs interpreted, in about a millisecond).
+  Python functions that numba compiles when installed (:func:`batch_stability_margins`
+  does this for many plants at once, compiled for a large batch).
 * The reference (``method='grid'``), which checks the exact path: a vectorised
   logarithmic grid (plus a linear grid that resolves the delay's phase, and extra points
   at lightly damped poles and zeros) brackets every phase crossover, which is then
@@ -56,7 +55,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from auvdepth.analysis.rational import RationalLoop, horner, polynomial_products, rational_loop
 from auvdepth.errors import InputError, ModelError
-from auvdepth.jit import check_backend, compiled, default_threads, jitable
+from auvdepth.jit import check_backend, compiled, default_threads, jitable, numba_available
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.interop import PlantLike, as_plant, is_control_system, rational_coefficients
 from auvdepth.models.ipdt import IPDTModel
@@ -105,9 +104,10 @@ MARGINAL_TOLERANCE = 1e-10
 #: at most this many phase crossovers of a delayed loop are computed and listed
 _MAX_PHASE_CROSSOVERS = 100
 #: Loops from which :func:`batch_stability_margins` runs the analysis compiled (numba) by
-#: default. Interpreted it takes about 0.3 ms a loop; compiled, about 20 us, after a first
-#: compile of about 10 s (later loaded from numba's cache in about 0.5 s). Below this the
-#: interpreted run is the quicker one, and a single loop is always analysed interpreted.
+#: default. Interpreted, a batch takes about 0.3 ms a loop; compiled, about 20 us, after a
+#: first compile of about 10 s (later loaded from numba's cache in about 0.5 s): below this
+#: the interpreted run is the quicker one. (A single loop, whose interpreted analysis with
+#: its Ms takes about 5 ms, is analysed compiled when numba is installed.)
 MIN_COMPILED_LOOPS = 4096
 
 
@@ -1610,6 +1610,7 @@ def _analyse_one(loop: RationalLoop, sensitivity: bool) -> _Analysis:
     an = _analyse(
         loop.num[None, :], loop.den[None, :], np.array([loop.delay]), loop.n0,
         loop.rel_degree, loop.origin_cancellations, listing=True, sensitivity=sensitivity,
+        compiled_run=numba_available(),
     )  # fmt: skip
     if an.result[0, _FAILED] and np.any(loop.num):
         raise ModelError(
