@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -27,7 +28,7 @@ from auvdepth.simulation.batch import simulate_batch
 from auvdepth.simulation.linear import simulate
 from auvdepth.simulation.plants import PlantBatch
 from auvdepth.simulation.results import BatchMetrics
-from auvdepth.simulation.zoh import discretize_batch, discretize_delayed_zoh
+from auvdepth.simulation.zoh import discretize_batch, discretize_delayed_zoh, expm
 
 try:
     import numba  # noqa: F401
@@ -291,16 +292,51 @@ def test_batched_discretisation_matches_the_single_one(delay, dt):
     B = np.stack([p.B for p in plants])
     d = discretize_batch(A, B, dt, delay)
     for i in range(len(plants)):
-        ref = discretize_delayed_zoh(A[i], B[i], dt, delay)  # scipy.linalg.expm (Pade)
-        assert d.delay_steps[i] == ref.delay_steps
-        assert d.delay_fraction[i] == pytest.approx(ref.delay_fraction, abs=1e-15)
+        # one plant alone gives what it gives in the stack, to the bit (each its own
+        # scaling); and scipy.linalg.expm of the augmented matrices, an independent
+        # implementation of the exponential, to 1e-13 of the largest entry
+        one = discretize_delayed_zoh(A[i], B[i], dt, delay)
+        assert d.delay_steps[i] == one.delay_steps
+        assert d.delay_fraction[i] == one.delay_fraction
         for got, want in (
-            (d.phi[i], ref.phi),
-            (d.gamma0[i], ref.gamma0),
-            (d.gamma1[i], ref.gamma1),
+            (d.phi[i], one.phi),
+            (d.gamma0[i], one.gamma0),
+            (d.gamma1[i], one.gamma1),
+        ):
+            np.testing.assert_array_equal(got, want)
+        f, n = one.delay_fraction, A.shape[1]
+        parts = []
+        for h in ((1.0 - f) * dt, f * dt):
+            m = np.zeros((n + 1, n + 1))
+            m[:n, :n], m[:n, n] = A[i] * h, B[i] * h
+            parts.append(scipy.linalg.expm(m))
+        (late, g_late), (early, g_early) = ((e[:n, :n], e[:n, n]) for e in parts)
+        for got, want in (
+            (d.phi[i], late @ early),
+            (d.gamma0[i], g_late),
+            (d.gamma1[i], late @ g_early if f > 0.0 else 0.0 * g_late),
         ):
             scale = max(1.0, float(np.max(np.abs(want))))
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * scale)
+
+
+@pytest.mark.parametrize("h", [1e-4, 0.01, 0.1, 0.5, 2.0, 10.0])  # ||M||_1 0.007 .. 690
+def test_stacked_expm_matches_scipy(h):
+    """zoh.expm ([13/13] Pade over a whole stack, each matrix scaled by its own 2^-s)
+    against scipy.linalg.expm (the same algorithm, Higham 2005, per matrix with its own
+    choice of degree): both have a backward error of about the unit roundoff, so they
+    agree to a small multiple of it times the largest entry (measured: 3e-14 at 690);
+    and a matrix gives the same bits alone as in the stack."""
+    plants = vehicles(20, spread=0.5)
+    m = np.zeros((20, 5, 5))
+    for i, p in enumerate(plants):  # the augmented matrices [[A h, B h], [0, 0]]
+        m[i, :4, :4], m[i, :4, 4] = p.A * h, p.B * h
+    got = expm(m)
+    for i in range(20):
+        want = scipy.linalg.expm(m[i])
+        np.testing.assert_allclose(got[i], want, rtol=0, atol=1e-13 * np.max(np.abs(want)))
+        np.testing.assert_array_equal(expm(m[i]), got[i])
+    np.testing.assert_array_equal(expm(np.zeros((2, 3, 3))), np.broadcast_to(np.eye(3), (2, 3, 3)))
 
 
 def test_plant_batch_constructors():

@@ -3,7 +3,8 @@
 numba is an optional dependency (``auvdepth[fast]``). Functions marked :func:`jitable` stay
 ordinary Python functions; when numba is installed they can also be called from compiled
 code, so one definition serves the interpreted and the compiled path. :func:`compiled`
-gives the compiled version of a driver (``None`` without numba).
+gives the compiled version of a driver (``None`` without numba). :func:`default_threads`
+and :func:`one_blas_thread` are the threads the kernels run on.
 
 numba's on-disk cache (``cache=True``) checks only the source file of the compiled driver,
 not the files of the jitable functions it calls. Set ``NUMBA_CACHE_DIR`` to a fresh folder
@@ -13,6 +14,8 @@ function in another module; ``AUVDEPTH_NUMBA_CACHE=0`` disables the cache.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import os
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -27,6 +30,7 @@ __all__ = [
     "lane_columns",
     "lanes",
     "numba_available",
+    "one_blas_thread",
     "python_only",
     "select",
 ]
@@ -71,6 +75,24 @@ def default_threads() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not on Linux
         return max(1, os.cpu_count() or 1)
+
+
+def one_blas_thread() -> Any:
+    """A context in which BLAS runs on one thread (threadpoolctl, if installed): on small
+    matrices BLAS threads only spin, up to 40 times slower on a loaded machine. The setting
+    is process-wide: threads that each enter it run inside an outer one (then every exit
+    restores one thread, and the outer exit the setting before)."""
+    blas = _blas_controller()
+    return contextlib.nullcontext() if blas is None else blas.limit(limits=1, user_api="blas")
+
+
+@functools.cache
+def _blas_controller() -> Any:
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - threadpoolctl comes with auvdepth[fast]
+        return None
+    return ThreadpoolController()
 
 
 def jitable(fn: F | None = None, *, inline: bool = False) -> Any:

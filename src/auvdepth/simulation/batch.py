@@ -18,7 +18,6 @@ of the batch, the blocks or the threads.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -27,16 +26,16 @@ from numpy.typing import NDArray
 
 from auvdepth.design.observer import DisturbanceObserver
 from auvdepth.errors import InputError
-from auvdepth.jit import check_backend, default_threads
+from auvdepth.jit import check_backend, default_threads, one_blas_thread
 from auvdepth.models.controller import CascadeGains, ControllerGains
 from auvdepth.simulation.inputs import LoopSettings, setup_run
 from auvdepth.simulation.linear import discretize_observer
 from auvdepth.simulation.loop import LANES, LINEAR, DiscretePlant, run_loop, run_loop_compiled
 from auvdepth.simulation.metrics import METRIC_NAMES as _STEP_METRICS
-from auvdepth.simulation.metrics import MetricSettings
+from auvdepth.simulation.metrics import MetricSettings, metric_settings
 from auvdepth.simulation.plants import Plant, PlantBatch
 from auvdepth.simulation.results import BatchMetrics, BatchResult
-from auvdepth.simulation.zoh import GRID_TOLERANCE, discretize_batch, one_blas_thread, split_delay
+from auvdepth.simulation.zoh import discretize_batch, split_delay
 from auvdepth.validation import check_samples
 
 __all__ = ["simulate_batch"]
@@ -207,11 +206,8 @@ def simulate_batch(
     delay = np.broadcast_to(np.asarray(delay, dtype=float), (batch.size,))
     time = setup.time
     K = time.size
-    t_tol = GRID_TOLERANCE * setup.dt
-    step_index = min(int(np.searchsorted(time, setup.commands[-1][0] - t_tol)), K - 1)
-    sat = setup.coeffs.saturation
-    threshold = sat * (1.0 - 1e-9) if math.isfinite(sat) else math.inf
-    ms = MetricSettings(step_index, math.nan, float(setup.raw_reference[-1]), 0.02, threshold)
+    last = float(setup.raw_reference[-1])
+    ms = metric_settings(time, setup.commands[-1][0], last, setup.coeffs.saturation)
     metrics = np.empty((N, len(_STEP_METRICS)))
     samples = np.empty(N, dtype=np.int64)
     depth, stern = np.full((2, keep_idx.size, K), np.nan)

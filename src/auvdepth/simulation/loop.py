@@ -245,6 +245,7 @@ def advance(
     hook: Any,
     x: FloatArray,
     xn: FloatArray,
+    work: FloatArray,
     a0: FloatArray,
     a1: FloatArray,
     k: int,
@@ -253,23 +254,22 @@ def advance(
 ) -> None:
     """x_{k+1} of every lane (columns of ``x``) into ``xn``, with the held inputs
     a_{k-n} = a0 and a_{k-n-1} = a1 of each lane; ``inside[i]`` becomes False for a lane
-    that leaves the divergence bound (or whose state is not finite)."""
+    that leaves the divergence bound (or whose state is not finite); ``work``: scratch."""
     nx, width = x.shape[0], min(inside.shape[0], x.shape[1])
     if plant.kind == LINEAR:  # x_{k+1} = phi x_k + gamma0 a_{k-n} + gamma1 a_{k-n-1} + load_k
         phi, g0, g1, load = plant.phi, plant.gamma0, plant.gamma1, plant.load  # (hoisted)
-        fractional = plant.delay_fraction.max() > 0.0  # else gamma1 = 0
-        norm2 = np.zeros(width)
+        norm2 = work[0]
+        for li in lanes(width):
+            norm2[li] = 0.0
         for r in range(nx):
             for li in lanes(width):
                 xn[r, li] = phi[r, 0, li] * x[0, li]
             for j in range(1, nx):
                 for li in lanes(width):
                     xn[r, li] += phi[r, j, li] * x[j, li]
-            for li in lanes(width):
+            for li in lanes(width):  # (gamma1 = 0 for a lane without a fractional delay)
                 xn[r, li] += g0[r, li] * a0[li]
-            if fractional:
-                for li in lanes(width):
-                    xn[r, li] += g1[r, li] * a1[li]
+                xn[r, li] += g1[r, li] * a1[li]
             if load.shape[0] > 0:
                 for li in lanes(width):
                     xn[r, li] += load[k, r]
@@ -282,9 +282,8 @@ def advance(
         frac = plant.delay_fraction[li]
         if frac > 0.0:  # a_{k-n-1} until t + f dt, then a_{k-n}
             early = frac * plant.dt
-            mid = np.empty_like(x)
-            _rk4(plant, li, hook, x, mid, li, a1[li], t, early)
-            _rk4(plant, li, hook, mid, xn, li, a0[li], t + early, plant.dt - early)
+            _rk4(plant, li, hook, x, work, li, a1[li], t, early)
+            _rk4(plant, li, hook, work, xn, li, a0[li], t + early, plant.dt - early)
         else:
             _rk4(plant, li, hook, x, xn, li, a0[li], t, plant.dt)
         w, q, th, z = xn[0, li], xn[1, li], xn[2, li], xn[3, li]
@@ -322,13 +321,11 @@ def run_loop(
     Each lane starts from ``x0[:, i]`` (nx, lanes) and runs the same arithmetic whatever
     the other lanes (the samples are the outer loop, the lanes the inner one); it stops
     after its last sample inside the divergence bound, and ``samples[i]`` is the number of
-    samples it ran. Outputs with no rows are not filled: a kept lane
-    (``keep_slot[i] >= 0``) fills its row of ``states`` (rows, K, nx), ``depth``,
-    ``command`` u_k, ``applied`` a_k and ``pitch_command`` (a cascade's theta_c) (rows, K);
-    ``envelope`` (2, K) takes the running
-    minimum and maximum of the depth over the lanes, ``metrics[i]`` the streamed
-    :data:`METRIC_NAMES`.
-    """
+    samples it ran. Outputs with no rows are not filled: a kept lane (``keep_slot[i] >= 0``)
+    fills its row of ``states`` (rows, K, nx), ``depth``, ``command`` u_k, ``applied`` a_k
+    and ``pitch_command`` (a cascade's theta_c) (rows, K); ``envelope`` (2, K) takes the
+    running minimum and maximum of the depth over the lanes, ``metrics[i]`` the streamed
+    :data:`METRIC_NAMES`."""
     n_samples = reference.shape[0]
     nx, width = x0.shape
     cols = lane_columns(width, LANES)
@@ -344,7 +341,7 @@ def run_loop(
     for j in range(nx):  # (a loop: a slice assignment compiles a shape check's message)
         for li in lanes(width):
             x[j, li] = x0[j, li]
-    xn = np.zeros_like(x)
+    xn, work = np.zeros_like(x), np.zeros_like(x)
     a0, a1 = np.zeros(cols), np.zeros(cols)
     y_k, u_k, a_k = np.zeros(cols), np.zeros(cols), np.zeros(cols)  # this sample's
     st = np.zeros((N_CONTROLLER_STATES, cols))
@@ -410,7 +407,7 @@ def run_loop(
                 st[_Z, li] = (
                     c.ob_u_pole * st[_Z, li] + c.ob_h0 * ring[j0, li] + c.ob_h1 * ring[j1, li]
                 )
-        advance(plant, hook, x, xn, a0, a1, k, t, inside)
+        advance(plant, hook, x, xn, work, a0, a1, k, t, inside)
         if not inside.all():  # a lane that left the bound stops
             for li in lanes(width):
                 samples[li] = select(alive[li] & np.logical_not(inside[li]), k + 1, samples[li])

@@ -30,6 +30,7 @@ __all__ = [
     "NonlinearMetrics",
     "StepMetrics",
     "manoeuvre_metrics",
+    "metric_settings",
     "metrics_finish",
     "metrics_start",
     "metrics_update",
@@ -70,6 +71,24 @@ class MetricSettings(NamedTuple):
     final: float  # target [m]
     band: float  # settling band, fraction of the step [-]
     saturation_threshold: float  # |a| at or above this counts as saturated [rad]
+
+
+def metric_settings(
+    time: FloatArray,
+    step_time: float,
+    final: float,
+    saturation: float,
+    initial: float = math.nan,
+    band: float = 0.02,
+) -> MetricSettings:
+    """The :class:`MetricSettings` of the step at ``step_time`` [s] (the first of the
+    samples ``time`` at or after it, within GRID_TOLERANCE of a sample) to ``final`` [m];
+    the applied angle counts as at the travel limit ``saturation`` [rad] (inf: none) within
+    1e-9 of it."""
+    t_tol = GRID_TOLERANCE * (time[1] - time[0]) if time.size > 1 else 0.0
+    k0 = min(int(np.searchsorted(time, step_time - t_tol)), time.size - 1)
+    threshold = saturation * (1.0 - 1e-9) if math.isfinite(saturation) else math.inf
+    return MetricSettings(k0, initial, final, band, threshold)
 
 
 @jitable
@@ -375,10 +394,7 @@ def step_metrics(
     t_tol = GRID_TOLERANCE * (t[1] - t[0]) if t.size > 1 else 0.0
     if step_time is None:
         changes = np.flatnonzero(np.diff(r) != 0.0)
-        k0 = int(changes[-1]) + 1 if changes.size else 0
-    else:
-        k0 = int(np.searchsorted(t, float(step_time) - t_tol))
-        k0 = min(k0, t.size - 1)
+        step_time = t[int(changes[-1]) + 1] if changes.size else t[0]
     y0 = math.nan if initial_value is None else finite("initial_value", initial_value)
     yf = float(r[-1]) if final_value is None else finite("final_value", final_value)
     a = np.zeros(0)
@@ -386,9 +402,9 @@ def step_metrics(
         a = np.asarray(stern_plane, dtype=float).reshape(-1)
         if a.shape != t.shape:
             raise InputError("stern_plane must have the length of time")
-    limited = saturation is not None and math.isfinite(saturation) and a.size > 0
-    threshold = saturation * (1.0 - 1e-9) if limited else math.inf  # type: ignore[operator]
-    ms = MetricSettings(k0, y0, yf, band, threshold)
+    limit = saturation if saturation is not None and a.size > 0 else math.inf
+    ms = metric_settings(t, float(step_time), yf, limit, y0, band)
+    k0 = ms.step_index
     run = record_metrics_compiled if numba_available() else None
     run = run or record_metrics
     kd = t.size
@@ -424,7 +440,7 @@ def step_metrics(
         iae=float(vals[4]),
         ise=float(vals[5]),
         steady_state_error=float(vals[6]),
-        time_in_saturation=opt(7) if limited else None,
+        time_in_saturation=opt(7) if math.isfinite(limit) else None,
         recovery_time=recovery,
     )
 

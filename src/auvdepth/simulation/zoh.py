@@ -18,8 +18,6 @@ plant's result is the one expm gives it alone).
 
 from __future__ import annotations
 
-import contextlib
-import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from auvdepth.errors import InputError, ModelError
+from auvdepth.jit import one_blas_thread
 from auvdepth.validation import non_negative, positive
 
 __all__ = [
@@ -35,7 +34,6 @@ __all__ = [
     "discretize_batch",
     "discretize_delayed_zoh",
     "expm",
-    "one_blas_thread",
     "split_delay",
 ]
 
@@ -87,30 +85,41 @@ def split_delay(delay: ArrayLike, dt: float) -> tuple[IntArray, FloatArray]:
     return steps, np.where(on_grid, 0.0, ratio - np.floor(ratio))
 
 
+#: [13/13] Pade coefficients b_0 .. b_13 over b_0 (so that e^0 = I exactly) and the 1-norm
+#: up to which it needs no scaling (Higham, SIAM J. Matrix Anal. Appl. 26(4), 2005,
+#: Table 2.3 and eq. (2.3))
+_PADE13 = tuple(b / 64764752532480000.0 for b in (
+    64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+    129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+    40840800.0, 960960.0, 16380.0, 182.0, 1.0,
+))  # fmt: skip
+_THETA13 = 5.371920351148152
+
+
 def expm(m: FloatArray) -> FloatArray:
-    """``scipy.linalg.expm`` of one matrix or a stack, in :func:`one_blas_thread`."""
-    from scipy.linalg import expm as scipy_expm
+    """e^M of one matrix or of each of a stack (..., n, n), all at once.
 
+    Higham's scaling and squaring with the [13/13] Pade approximant (the algorithm of
+    ``scipy.linalg.expm``, which loops over a stack in Python; ``m`` finite): each matrix
+    is scaled by its own 2^-s, so its result does not depend on the others in the stack.
+    """
+    b, m = _PADE13, np.asarray(m, dtype=float)
+    with np.errstate(divide="ignore"):  # (log2 of a zero norm)
+        s = np.maximum(0.0, np.ceil(np.log2(np.abs(m).sum(axis=-2).max(axis=-1) / _THETA13)))
+    a = m * (0.5**s)[..., None, None]
+    eye = np.eye(m.shape[-1])
     with one_blas_thread():
-        return np.asarray(scipy_expm(m))
-
-
-def one_blas_thread() -> Any:
-    """A context in which BLAS runs on one thread (threadpoolctl, if installed): on small
-    matrices BLAS threads only spin, up to 40 times slower on a loaded machine. The setting
-    is process-wide: threads that each enter it run inside an outer one (then every exit
-    restores one thread, and the outer exit the setting before)."""
-    blas = _blas_controller()
-    return contextlib.nullcontext() if blas is None else blas.limit(limits=1, user_api="blas")
-
-
-@functools.cache
-def _blas_controller() -> Any:
-    try:
-        from threadpoolctl import ThreadpoolController
-    except ImportError:  # pragma: no cover - threadpoolctl comes with auvdepth[fast]
-        return None
-    return ThreadpoolController()
+        a2 = a @ a
+        a4 = a2 @ a2
+        a6 = a2 @ a4
+        u = a @ (a6 @ (b[13] * a6 + b[11] * a4 + b[9] * a2) + b[7] * a6 + b[5] * a4
+                 + b[3] * a2 + b[1] * eye)  # fmt: skip
+        v = (a6 @ (b[12] * a6 + b[10] * a4 + b[8] * a2) + b[6] * a6 + b[4] * a4 + b[2] * a2
+             + b[0] * eye)  # fmt: skip
+        r = np.linalg.solve(v - u, v + u)  # the [13/13] approximant of e^a
+        for j in range(int(s.max(initial=0.0))):  # squaring, each matrix its s times
+            r = np.where((s > j)[..., None, None], r @ r, r)
+    return r
 
 
 def _zoh(A: FloatArray, B: FloatArray, h: FloatArray) -> tuple[FloatArray, FloatArray]:
