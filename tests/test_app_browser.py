@@ -13,6 +13,7 @@ Chromium can be had. Every wait is bounded.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -20,7 +21,9 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 from urllib.parse import urlsplit
 
 import pytest
@@ -110,14 +113,17 @@ def _printed(cli, *args: str) -> dict[str, dict[str, str]]:
     return {where: {k: rows[where][k] for k in MARGIN_LABELS} for where in rows}
 
 
-def test_moving_the_gain_margin_slider_shows_what_auvdepth_tune_prints(server, cli, tmp_path):
-    before = _printed(cli)  # Am = 2, the default
-    after = _printed(cli, "--gain-margin", "2.5")
-    assert before["ipdt"]["gain margin [-]"] == "2" and after != before
-    outside, errors = [], []
+@contextlib.contextmanager
+def _browser() -> Iterator[Callable[[], Any]]:
+    """Chromium, closed on exit: yields a function that opens a 1500x1800 page recording
+    the requests that leave the machine and the console errors; on exit there may be
+    none of either."""
+    outside: list[str] = []
+    errors: list[str] = []
     with playwright.sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, timeout=PAGE_TIMEOUT_MS)
-        try:
+
+        def new_page() -> Any:
             page = browser.new_page(viewport={"width": 1500, "height": 1800})
             page.set_default_timeout(PAGE_TIMEOUT_MS)
             page.on(
@@ -131,47 +137,56 @@ def test_moving_the_gain_margin_slider_shows_what_auvdepth_tune_prints(server, c
             )
             page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
             page.on("pageerror", lambda e: errors.append(str(e)))
-            page.goto(server + "?vehicle=kadam-tiwari&am=2")
-            page.wait_for_function(
-                "document.querySelector('#margin-ipdt-gain-margin')?.innerText === '2'"
-            )
-            shown = _margins(page)
-            assert shown == before
+            return page
 
-            # ten steps of 0.05 to the right: Am = 2.5
-            page.focus("#gain-margin [role=slider]")
-            for _ in range(10):
-                page.keyboard.press("ArrowRight")
-            page.wait_for_function(
-                "document.querySelector('#margin-ipdt-gain-margin')?.innerText === '2.5'"
-            )
-            page.wait_for_function(
-                "(want) => document.querySelector('#margin-ipdt-phase-margin')?.innerText "
-                "=== want",
-                arg=after["ipdt"]["phase margin [deg]"],
-            )
-            assert _margins(page) == after
-            assert "am=2.5" in page.url
-            assert "--gain-margin 2.5" in page.inner_text("#commands-text")
-            page.wait_for_timeout(500)  # let the figures draw
-            shot = tmp_path / "auvdepth-app.png"
-            page.screenshot(path=str(shot), full_page=True)
-            assert shot.stat().st_size > 50_000
-
-            # the URL is the design: a new page on it shows the same margins
-            shared = browser.new_page()
-            shared.set_default_timeout(PAGE_TIMEOUT_MS)
-            shared.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-            shared.goto(page.url)
-            shared.wait_for_function(
-                "document.querySelector('#margin-ipdt-gain-margin')?.innerText === '2.5'"
-            )
-            assert _margins(shared) == after
-            assert shared.get_attribute("#gain-margin [role=slider]", "aria-valuenow") == "2.5"
+        try:
+            yield new_page
         finally:
             browser.close()
     assert outside == [], "requests left the machine"
     assert errors == [], "browser console errors"
+
+
+def test_moving_the_gain_margin_slider_shows_what_auvdepth_tune_prints(server, cli, tmp_path):
+    before = _printed(cli)  # Am = 2, the default
+    after = _printed(cli, "--gain-margin", "2.5")
+    assert before["ipdt"]["gain margin [-]"] == "2" and after != before
+    with _browser() as new_page:
+        page = new_page()
+        page.goto(server + "?vehicle=kadam-tiwari&am=2")
+        page.wait_for_function(
+            "document.querySelector('#margin-ipdt-gain-margin')?.innerText === '2'"
+        )
+        shown = _margins(page)
+        assert shown == before
+
+        # ten steps of 0.05 to the right: Am = 2.5
+        page.focus("#gain-margin [role=slider]")
+        for _ in range(10):
+            page.keyboard.press("ArrowRight")
+        page.wait_for_function(
+            "document.querySelector('#margin-ipdt-gain-margin')?.innerText === '2.5'"
+        )
+        page.wait_for_function(
+            "(want) => document.querySelector('#margin-ipdt-phase-margin')?.innerText === want",
+            arg=after["ipdt"]["phase margin [deg]"],
+        )
+        assert _margins(page) == after
+        assert "am=2.5" in page.url
+        assert "--gain-margin 2.5" in page.inner_text("#commands-text")
+        page.wait_for_timeout(500)  # let the figures draw
+        shot = tmp_path / "auvdepth-app.png"
+        page.screenshot(path=str(shot), full_page=True)
+        assert shot.stat().st_size > 50_000
+
+        # the URL is the design: a new page on it shows the same margins
+        shared = new_page()
+        shared.goto(page.url)
+        shared.wait_for_function(
+            "document.querySelector('#margin-ipdt-gain-margin')?.innerText === '2.5'"
+        )
+        assert _margins(shared) == after
+        assert shared.get_attribute("#gain-margin [role=slider]", "aria-valuenow") == "2.5"
     print(f"screenshot: {Path(shot)}")
 
 
@@ -199,52 +214,33 @@ def test_remus_100_takes_the_cascade_and_shows_the_margins_auvdepth_tune_prints(
     printed = cli.cascade_margins("--vehicle", "remus-100")  # the CLI's --structure auto
     pole = cli.cascade_margins("--vehicle", "remus-100", "--inner-rule", "pole-placement")
     assert printed != pole
-    outside, errors = [], []
-    with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, timeout=PAGE_TIMEOUT_MS)
-        try:
-            page = browser.new_page(viewport={"width": 1500, "height": 1800})
-            page.set_default_timeout(PAGE_TIMEOUT_MS)
-            page.on(
-                "request",
-                lambda r: (
-                    outside.append(r.url)
-                    if urlsplit(r.url).hostname not in ("127.0.0.1", "localhost", "::1")
-                    and not r.url.startswith(("data:", "blob:"))
-                    else None
-                ),
-            )
-            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.goto(server + "?vehicle=kadam-tiwari")
-            page.wait_for_selector("#margin-ipdt-gain-margin")
+    with _browser() as new_page:
+        page = new_page()
+        page.goto(server + "?vehicle=kadam-tiwari")
+        page.wait_for_selector("#margin-ipdt-gain-margin")
 
-            # REMUS 100 from the vehicle menu: the cascade, and the note why
-            page.click("#vehicle")
-            page.get_by_role("option", name="remus-100", exact=True).click()
-            _wait_for_text(page, "#margin-stern-gain-margin", printed[BREAK_POINTS["stern"]][0])
-            assert _cascade_margins(page) == printed
-            assert "structure=cascade" in page.url
-            note = page.inner_text("#structure-note")
-            assert "open-loop unstable" in note and "no depth-only PD" in note
-            assert "--structure cascade" in page.inner_text("#commands-text")
+        # REMUS 100 from the vehicle menu: the cascade, and the note why
+        page.click("#vehicle")
+        page.get_by_role("option", name="remus-100", exact=True).click()
+        _wait_for_text(page, "#margin-stern-gain-margin", printed[BREAK_POINTS["stern"]][0])
+        assert _cascade_margins(page) == printed
+        assert "structure=cascade" in page.url
+        note = page.inner_text("#structure-note")
+        assert "open-loop unstable" in note and "no depth-only PD" in note
+        assert "--structure cascade" in page.inner_text("#commands-text")
 
-            # the single loop: one line saying why not
-            page.click("#structure >> text=single depth loop")
-            page.wait_for_function(
-                "document.querySelector('#error')?.innerText.includes('choose the cascade')"
-            )
-            assert "no depth-only PD on the stern plane stabilises" in page.inner_text("#error")
-            assert page.inner_text("#status").startswith("not computed")
+        # the single loop: one line saying why not
+        page.click("#structure >> text=single depth loop")
+        page.wait_for_function(
+            "document.querySelector('#error')?.innerText.includes('choose the cascade')"
+        )
+        assert "no depth-only PD on the stern plane stabilises" in page.inner_text("#error")
+        assert page.inner_text("#status").startswith("not computed")
 
-            # back to the cascade, then the other inner-loop rule
-            page.click("#structure >> text=cascade")
-            _wait_for_text(page, "#error", "")
-            page.click("#inner-rule >> text=pole-placement")
-            _wait_for_text(page, "#margin-stern-gain-margin", pole[BREAK_POINTS["stern"]][0])
-            assert _cascade_margins(page) == pole
-            assert "inner_rule=pole-placement" in page.url
-        finally:
-            browser.close()
-    assert outside == [], "requests left the machine"
-    assert errors == [], "browser console errors"
+        # back to the cascade, then the other inner-loop rule
+        page.click("#structure >> text=cascade")
+        _wait_for_text(page, "#error", "")
+        page.click("#inner-rule >> text=pole-placement")
+        _wait_for_text(page, "#margin-stern-gain-margin", pole[BREAK_POINTS["stern"]][0])
+        assert _cascade_margins(page) == pole
+        assert "inner_rule=pole-placement" in page.url
