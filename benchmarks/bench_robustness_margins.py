@@ -28,11 +28,7 @@ import time
 
 import numpy as np
 
-from auvdepth.analysis.frequency import (
-    MIN_COMPILED_LOOPS,
-    batch_stability_margins,
-    stability_margins,
-)
+from auvdepth.analysis.frequency import batch_stability_margins, stability_margins
 from auvdepth.jit import default_threads, numba_available
 from auvdepth.models.controller import ControllerGains
 from auvdepth.models.transfer import TransferFunctionModel, state_space_coefficients
@@ -73,11 +69,11 @@ def main() -> None:
         f"kp={GAINS.kp}, kd={GAINS.kd}; numba: {'yes' if numba_available() else 'no'}, "
         f"{default_threads()} CPUs; variants and their coefficients {t_models:.2f} s"
     )
-    warm = "numba" if numba_available() and n >= MIN_COMPILED_LOOPS else "python"
-    batch_stability_margins(num[:10], den[:10], GAINS, 0.5, backend=warm)  # compile or load
+    kernel = "numba" if numba_available() else "python"  # the compiled analysis if any
+    batch_stability_margins(num[:10], den[:10], GAINS, 0.5, backend=kernel)  # compile or load
     for delay in (0.0, 0.5):
         t0 = time.perf_counter()
-        m = batch_stability_margins(num, den, GAINS, delay)
+        m = batch_stability_margins(num, den, GAINS, delay, backend=kernel)
         t_batch = time.perf_counter() - t0
         plants = [TransferFunctionModel(num[i], den[i], input_delay=delay) for i in range(2200)]
         t0 = time.perf_counter()

@@ -1426,7 +1426,7 @@ def _analyse(
     *,
     listing: bool,
     sensitivity: bool,
-    compiled_run: bool = False,
+    compiled_run: bool,
 ) -> _Analysis:
     """Analyse loops of one structure (rows of :class:`RationalLoop` coefficients): their
     companion blocks (:func:`_polynomials`), the eigenvalues of all of them in one numpy
