@@ -1,6 +1,7 @@
 """Benchmark of the batched loop against python-control's per-variant loop, in one run.
 
-Run by hand: ``python benchmarks/bench_batch.py [--baseline-variants M] [--rounds R]``.
+Run by hand: ``python benchmarks/bench_batch.py [--baseline-variants M] [--baseline-rounds B]
+[--rounds R]``.
 
 Case: 1000 variants of the paper's 4-state model (Kadam & Tiwari eq. (14), every entry of
 A and B scaled by 1 + 0.2 U(-1, 1)) under the PD of Table II (A_m = 2), 60 s at
@@ -9,8 +10,9 @@ them).
 
 * baseline: python-control's ``forced_response`` of each variant's discrete closed loop
   (the sampled PD on the measurement and the exact-ZOH plant as one state space
-  [x; z_{k-1}]); M variants are timed (default 50) and the time scaled to 1000 (the loop
-  is per variant). Its depth equals the batch's to rounding (printed).
+  [x; z_{k-1}]); M variants are timed (default 50), the best of B passes (default 3), and
+  the time scaled to 1000 (the loop is per variant). Its depth equals the batch's to
+  rounding (printed).
 * :func:`auvdepth.simulation.batch.simulate_batch` (the exact ZOH of every variant, the
   loop, streamed metrics and envelope): numba on 1 and on all threads, and the numpy
   kernel; best of R rounds, after an untimed call (compilation, caches).
@@ -69,13 +71,19 @@ def closed_loop(A: np.ndarray, B: np.ndarray) -> control.StateSpace:
     return control.ss(a_cl, b_cl, np.hstack([c, [[0.0]]]), [[0.0]], DT)
 
 
-def baseline(A: np.ndarray, B: np.ndarray) -> tuple[float, np.ndarray]:
+def baseline(A: np.ndarray, B: np.ndarray, rounds: int) -> tuple[float, np.ndarray]:
+    """The best of ``rounds`` passes of python-control's loop over the variants (as the
+    kernels are timed: the best of their rounds), and its depths."""
     t = np.arange(STEPS) * DT
     depth = np.empty((A.shape[0], STEPS))
-    t0 = time.perf_counter()
-    for i in range(A.shape[0]):
-        depth[i] = control.forced_response(closed_loop(A[i], B[i]), T=t, U=np.ones(STEPS)).y[0]
-    return time.perf_counter() - t0, depth
+    times = []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for i in range(A.shape[0]):
+            u = np.ones(STEPS)
+            depth[i] = control.forced_response(closed_loop(A[i], B[i]), T=t, U=u).y[0]
+        times.append(time.perf_counter() - t0)
+    return min(times), depth
 
 
 def best(fn, rounds: int) -> float:  # type: ignore[no-untyped-def]
@@ -92,11 +100,14 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--baseline-variants", type=int, default=50, help="variants timed (M)")
     p.add_argument("--rounds", type=int, default=5, help="timed rounds per kernel (R)")
+    p.add_argument(
+        "--baseline-rounds", type=int, default=3, help="timed passes of the baseline (best)"
+    )
     args = p.parse_args()
     A, B = variants(N_CASE)
     plants = PlantBatch(A, B, 0.0, 3)
     m = args.baseline_variants
-    t_base, depth_base = baseline(A[:m], B[:m])
+    t_base, depth_base = baseline(A[:m], B[:m], args.baseline_rounds)
     t_base *= N_CASE / m
     print(f"python-control forced_response loop, {N_CASE} variants: {t_base:.2f} s")
     keep = np.arange(m)
