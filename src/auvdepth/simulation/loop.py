@@ -334,7 +334,7 @@ def run_loop(
     width = min(width, cols)  # (so the compiler knows the bound too)
     out = plant.output_index
     nq = c.ob_delay_steps
-    size = max(int(plant.delay_steps.max()), nq) + 2
+    size = max(max(plant.delay_steps), nq) + 2
     ring = np.zeros((size, cols))  # a_{k - size + 1} ... a_k of each lane
     column = np.arange(cols)
     x = np.zeros((nx, cols))
