@@ -383,9 +383,11 @@ def step_metrics(
     >>> round(m.rise_time, 4), round(m.settling_time, 4)  # ln 9, ln 50
     (2.1972, 3.912)
     """
-    t = np.asarray(time, dtype=float).reshape(-1)
-    r = np.asarray(reference, dtype=float).reshape(-1)
-    y = np.asarray(depth, dtype=float).reshape(-1)
+    # fresh C-contiguous, writable copies: the compiled record_metrics then has one
+    # signature (a strided or read-only array would compile another, seconds each)
+    t = np.array(time, dtype=float).reshape(-1)
+    r = np.array(reference, dtype=float).reshape(-1)
+    y = np.array(depth, dtype=float).reshape(-1)
     if t.size < 1 or r.shape != t.shape or y.shape != t.shape:
         raise InputError("time, reference and depth must be non-empty 1-D arrays of one length")
     if np.any(np.diff(t) <= 0.0):
@@ -399,7 +401,7 @@ def step_metrics(
     yf = float(r[-1]) if final_value is None else finite("final_value", final_value)
     a = np.zeros(0)
     if stern_plane is not None:
-        a = np.asarray(stern_plane, dtype=float).reshape(-1)
+        a = np.array(stern_plane, dtype=float).reshape(-1)
         if a.shape != t.shape:
             raise InputError("stern_plane must have the length of time")
     limit = saturation if saturation is not None and a.size > 0 else math.inf
