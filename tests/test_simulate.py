@@ -635,6 +635,36 @@ def test_recovery_time_of_an_exponential_disturbance_response():
     assert m.recovery_time == pytest.approx(tau * math.log(50), abs=1e-4)
 
 
+@pytest.mark.parametrize(
+    ("reference", "load"),
+    [
+        (1.0, None),  # a step at t = 0
+        ([(0.0, 0.0), (2.0, 5.0)], LoadDisturbance("step", 0.02, start_time=45.0)),
+        ([(0.0, 0.0), (20.0, 2.0)], LoadDisturbance("step", 0.02, start_time=8.0)),
+        (20.0, LoadDisturbance("constant", 0.01)),  # saturating, a load from the start
+    ],
+)
+def test_streamed_metrics_equal_those_of_the_record(vehicle, reference, load):
+    # simulate() takes its metrics from the loop's stream; step_metrics() measures the
+    # stored record with the same law: the same numbers, bit for bit. A load after the
+    # step ends the record of the rise, settling and overshoot: those equal step_metrics
+    # of the record before the load.
+    res = simulate(vehicle, PD_PAPER, reference=reference, disturbance=load, t_end=60.0)
+    assert not res.diverged
+    start = None if load is None else load.start_time
+    rec = step_metrics(
+        res.time, res.reference, res.depth, stern_plane=res.stern_plane,
+        saturation=DEFAULT_SATURATION, disturbance_time=start,
+    )  # fmt: skip
+    assert res.metrics == rec
+    if isinstance(reference, list) and load.start_time > reference[-1][0]:
+        kd = int(np.searchsorted(res.time, load.start_time - 1e-9))
+        before = step_metrics(res.time[:kd], res.reference[:kd], res.depth[:kd])
+        assert res.metrics.rise_time == before.rise_time
+        assert res.metrics.overshoot_percent == before.overshoot_percent
+        assert res.metrics.settling_time == before.settling_time
+
+
 def test_paper_gain_margin_ordering_makes_response_sluggish(ipdt):
     # Kadam & Tiwari, Sec. IV / Fig. 4: a larger gain margin A_m gives a slower response.
     # Gains as printed in Table II.

@@ -56,7 +56,14 @@ from auvdepth.simulation.loop import (
     run_loop,
     run_loop_compiled,
 )
-from auvdepth.simulation.metrics import MetricSettings, step_metrics
+from auvdepth.simulation.metrics import (
+    METRIC_NAMES,
+    MetricSettings,
+    last_change,
+    metric_settings,
+    step_metrics,
+    step_result,
+)
 from auvdepth.simulation.plants import Plant, as_state_space
 from auvdepth.simulation.results import SimulationResult, readonly
 from auvdepth.simulation.zoh import DelayedZOH, discretize_delayed_zoh
@@ -119,26 +126,32 @@ def run_record(
     time: FloatArray,
     backend: str = "auto",
     hook: Any = None,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None, bool, str]:
+    metrics: tuple[MetricSettings, FloatArray] | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None, bool, str, FloatArray]:
     """Run the loop of one lane and keep its record: (states, command, applied, pitch
-    command (a cascade's theta_c, else None), diverged, backend used)."""
+    command (a cascade's theta_c, else None), diverged, backend used, metrics).
+
+    ``metrics``: the settings and the (raw) command of the streamed METRIC_NAMES, returned
+    as an array (empty without).
+    """
     n, nx = reference.size, x0.size
     states, command, applied = np.zeros((1, n, nx)), np.zeros((1, n)), np.zeros((1, n))
     pitch = np.zeros((1 if c.cascade else 0, n))
     samples = np.zeros(1, dtype=np.int64)
     fn = loop_function(backend, hook)
-    none = MetricSettings(0, math.nan, 0.0, 0.02, math.inf)
+    ms, raw = metrics or (MetricSettings(0, math.nan, 0.0, 0.02, math.inf), reference)
+    values = np.zeros((0 if metrics is None else 1, len(METRIC_NAMES)))
     no_rows = np.zeros((0, n))
     with np.errstate(over="ignore", invalid="ignore"):
         fn(
-            plant, c, reference, reference, time, none, hook, x0.reshape(nx, 1),
+            plant, c, reference, raw, time, ms, hook, x0.reshape(nx, 1),
             np.zeros(1, dtype=np.int64), states, no_rows, command, applied, pitch, no_rows,
-            np.zeros((0, 8)), samples,
+            values, samples,
         )  # fmt: skip
     m = int(samples[0])
     used = "python" if fn is run_loop else "numba"
     theta_c = pitch[0, :m] if c.cascade else None
-    return states[0, :m], command[0, :m], applied[0, :m], theta_c, m < n, used
+    return states[0, :m], command[0, :m], applied[0, :m], theta_c, m < n, used, values.ravel()
 
 
 def linear_plant(
@@ -388,13 +401,21 @@ def simulate(
         )  # fmt: skip
         load_values = disturbance.value(time)
     c = setup.coeffs
-    states, command, applied, pitch_command, diverged, _ = run_record(
+    # the step metrics streamed in the loop; a diverged run's from its shorter record
+    step_time = setup.commands[-1][0]
+    if step_time > time[-1]:
+        step_time = last_change(time, setup.raw_reference)
+    limit = math.inf if setup.saturation is None else setup.saturation
+    start = None if disturbance is None else disturbance.start_time
+    ms = metric_settings(time, step_time, float(setup.raw_reference[-1]), limit, end_time=start)
+    states, command, applied, pitch_command, diverged, _, values = run_record(
         linear_plant(disc, ss.output_index, load, setup.divergence_bound, pitch),
         c,
         np.zeros(ss.A.shape[0]),
         setup.reference,
         time,
         backend,
+        metrics=(ms, setup.raw_reference),
     )
     m = command.size
     if diverged:
@@ -412,16 +433,19 @@ def simulate(
             f"(spectral radius {rho:.6g} >= 1)"
         )
     depth = states[:, ss.output_index].copy()
-    step_time = setup.commands[-1][0]
-    metrics = step_metrics(
-        time[:m],
-        setup.raw_reference[:m],
-        depth,
-        stern_plane=applied,
-        saturation=setup.saturation,
-        step_time=step_time if step_time <= time[m - 1] else None,
-        disturbance_time=None if disturbance is None else disturbance.start_time,
-    )
+    if diverged:
+        step_time = setup.commands[-1][0]
+        metrics = step_metrics(
+            time[:m],
+            setup.raw_reference[:m],
+            depth,
+            stern_plane=applied,
+            saturation=setup.saturation,
+            step_time=step_time if step_time <= time[m - 1] else None,
+            disturbance_time=start,
+        )
+    else:
+        metrics = step_result(values, time, setup.raw_reference, depth, ms, start, True)
 
     def series(i: int | None) -> FloatArray | None:
         return None if i is None else readonly(states[:, i].copy())

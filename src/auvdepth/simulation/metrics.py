@@ -11,6 +11,7 @@ manoeuvre measures of :func:`manoeuvre_metrics` (peak pitch, time at the limits,
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -29,6 +30,7 @@ __all__ = [
     "MetricSettings",
     "NonlinearMetrics",
     "StepMetrics",
+    "last_change",
     "manoeuvre_metrics",
     "metric_settings",
     "metrics_finish",
@@ -38,6 +40,7 @@ __all__ = [
     "record_metrics",
     "saturation_time",
     "step_metrics",
+    "step_result",
 ]
 
 
@@ -71,6 +74,8 @@ class MetricSettings(NamedTuple):
     final: float  # target [m]
     band: float  # settling band, fraction of the step [-]
     saturation_threshold: float  # |a| at or above this counts as saturated [rad]
+    # rise, settling and overshoot from the samples before this one (a load's onset)
+    end_index: int = sys.maxsize
 
 
 def metric_settings(
@@ -80,15 +85,24 @@ def metric_settings(
     saturation: float,
     initial: float = math.nan,
     band: float = 0.02,
+    end_time: float | None = None,
 ) -> MetricSettings:
     """The :class:`MetricSettings` of the step at ``step_time`` [s] (the first of the
     samples ``time`` at or after it, within GRID_TOLERANCE of a sample) to ``final`` [m];
     the applied angle counts as at the travel limit ``saturation`` [rad] (inf: none) within
-    1e-9 of it."""
-    t_tol = GRID_TOLERANCE * (time[1] - time[0]) if time.size > 1 else 0.0
-    k0 = min(int(np.searchsorted(time, step_time - t_tol)), time.size - 1)
+    1e-9 of it. A load that starts at ``end_time`` [s] after the step ends the record of
+    its rise time, settling time and overshoot."""
+    k0 = _sample_index(time, step_time)
+    ke = time.size if end_time is None else _sample_index(time, end_time)
     threshold = saturation * (1.0 - 1e-9) if math.isfinite(saturation) else math.inf
-    return MetricSettings(k0, initial, final, band, threshold)
+    end = ke if k0 < ke < time.size else sys.maxsize
+    return MetricSettings(min(k0, time.size - 1), initial, final, band, threshold, end)
+
+
+def _sample_index(time: FloatArray, t: float) -> int:
+    # the first sample at or after t (within GRID_TOLERANCE of a sample), time.size if none
+    t_tol = GRID_TOLERANCE * (time[1] - time[0]) if time.size > 1 else 0.0
+    return int(np.searchsorted(time, t - t_tol))
 
 
 @jitable
@@ -135,7 +149,7 @@ def metrics_update(
     m[_SAT, i] += h * m[_ATLIMIT, i]
     m[_ATLIMIT, i] = select(aa >= ms.saturation_threshold, 1.0, 0.0)
     first = k == ms.step_index  # the step's sample: the start of the measured response
-    on = k >= ms.step_index
+    on = (k >= ms.step_index) & (k < ms.end_index)
     y0 = select(first, select(ms.initial != ms.initial, y, ms.initial + 0.0 * y), m[_Y0, i])
     size = select(first, ms.final - y0, m[_SIZE, i])
     m[_Y0, i] = y0
@@ -163,8 +177,10 @@ def metrics_finish(
 
     Rise time 10-90 %, 2 % settling time (from the step at ``t_step`` [s] until the depth
     stays in the band, interpolated), overshoot [%], peak |a| [rad], IAE [m s] and ISE
-    [m^2 s] by the trapezoidal rule, final error [m], time at the travel limit [s].
+    [m^2 s] by the trapezoidal rule, final error [m], time at the travel limit [s]; the
+    first three from the samples before ``ms.end_index``.
     """
+    n = min(n, ms.end_index)
     defined = (m[_SIZE, i] != 0.0) & (n - ms.step_index >= 2)
     nan = np.nan
     out[j, _RISE] = select(defined, m[_T90, i] - m[_T10, i], nan)
@@ -393,10 +409,8 @@ def step_metrics(
     if np.any(np.diff(t) <= 0.0):
         raise InputError("time must be strictly increasing")
     band = positive("settling_band", settling_band)
-    t_tol = GRID_TOLERANCE * (t[1] - t[0]) if t.size > 1 else 0.0
     if step_time is None:
-        changes = np.flatnonzero(np.diff(r) != 0.0)
-        step_time = t[int(changes[-1]) + 1] if changes.size else t[0]
+        step_time = last_change(t, r)
     y0 = math.nan if initial_value is None else finite("initial_value", initial_value)
     yf = float(r[-1]) if final_value is None else finite("final_value", final_value)
     a = np.zeros(0)
@@ -405,23 +419,36 @@ def step_metrics(
         if a.shape != t.shape:
             raise InputError("stern_plane must have the length of time")
     limit = saturation if saturation is not None and a.size > 0 else math.inf
-    ms = metric_settings(t, float(step_time), yf, limit, y0, band)
-    k0 = ms.step_index
+    ms = metric_settings(t, float(step_time), yf, limit, y0, band, disturbance_time)
     run = record_metrics_compiled if numba_available() else None
-    run = run or record_metrics
-    kd = t.size
-    if disturbance_time is not None:
-        kd = min(int(np.searchsorted(t, float(disturbance_time) - t_tol)), t.size)
     with np.errstate(all="ignore"):  # inf and nan of a diverged record propagate
-        vals = run(ms, t, r, y, a)
-        if k0 < kd < t.size:
-            # a load after the step: the step's rise, settling and overshoot are those
-            # before the load (what the load does is its offset and recovery, not overshoot)
-            before = run(ms, t[:kd], r[:kd], y[:kd], a[:kd] if a.size else a)
-            vals[:3] = before[:3]
+        values = (run or record_metrics)(ms, t, r, y, a)
+    return step_result(values, t, r, y, ms, disturbance_time, stern_plane is not None)
+
+
+def last_change(time: FloatArray, reference: FloatArray) -> float:
+    """Time of the last change of ``reference`` [s] (the first sample if none)."""
+    changes = np.flatnonzero(np.diff(reference) != 0.0)
+    return float(time[int(changes[-1]) + 1] if changes.size else time[0])
+
+
+def step_result(
+    values: FloatArray,
+    time: FloatArray,
+    reference: FloatArray,
+    depth: FloatArray,
+    ms: MetricSettings,
+    disturbance_time: float | None,
+    peak: bool,
+) -> StepMetrics:
+    """The :class:`StepMetrics` of a record (``time``, ``reference``, ``depth``) from its
+    METRIC_NAMES ``values`` under ``ms`` (``peak``: the stern plane was measured), with
+    the recovery from a load that starts at ``disturbance_time`` [s]."""
+    t, r, y = time, reference, depth
+    kd = t.size if disturbance_time is None else _sample_index(t, float(disturbance_time))
 
     def opt(i: int) -> float | None:
-        return None if math.isnan(vals[i]) else float(vals[i])
+        return None if math.isnan(values[i]) else float(values[i])
 
     recovery = None
     if kd < t.size - 1:
@@ -432,17 +459,17 @@ def step_metrics(
         if peak_dev == 0.0:
             recovery = 0.0
         elif math.isfinite(peak_dev):
-            rec = _settle_time(t[kd:], dev, band * peak_dev)
+            rec = _settle_time(t[kd:], dev, ms.band * peak_dev)
             recovery = None if rec is None else rec - float(disturbance_time)  # type: ignore[arg-type]
     return StepMetrics(
         rise_time=opt(0),
         settling_time=opt(1),
         overshoot_percent=opt(2),
-        peak_stern_plane=None if stern_plane is None else float(vals[3]),
-        iae=float(vals[4]),
-        ise=float(vals[5]),
-        steady_state_error=float(vals[6]),
-        time_in_saturation=opt(7) if math.isfinite(limit) else None,
+        peak_stern_plane=float(values[3]) if peak else None,
+        iae=float(values[4]),
+        ise=float(values[5]),
+        steady_state_error=float(values[6]),
+        time_in_saturation=opt(7) if math.isfinite(ms.saturation_threshold) else None,
         recovery_time=recovery,
     )
 

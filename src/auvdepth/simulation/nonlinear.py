@@ -214,7 +214,7 @@ def simulate_nonlinear(
         setup.dt, np.zeros((0, 0, 1)), np.zeros((0, 1)), np.zeros((0, 1)), np.zeros((0, 4)),
         model.coefficients[None], load, 10.0 * model.speed,
     )  # fmt: skip
-    x, command, applied, pitch_command, diverged, used = run_record(
+    x, command, applied, pitch_command, diverged, used, _ = run_record(
         plant, setup.coeffs, x0, setup.reference, setup.time, backend, hook
     )
     m = command.size
