@@ -31,7 +31,7 @@ from auvdepth.simulation.results import BatchMetrics
 from auvdepth.simulation.zoh import discretize_batch, discretize_delayed_zoh, expm
 
 try:
-    import numba  # noqa: F401
+    import numba
 
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - depends on the environment
@@ -265,6 +265,41 @@ def test_numba_and_numpy_backends_agree_and_numba_is_independent_of_threads():
     np.testing.assert_allclose(b.depth, a.depth, rtol=0, atol=RTOL)
     np.testing.assert_array_equal(c.depth, b.depth)
     np.testing.assert_array_equal(c.envelope_max, b.envelope_max)
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed (optional)")
+def test_an_inline_jitable_is_inlined_into_its_compiled_caller_without_its_own_compile():
+    # jitable(inline=True) relies on numba's IR inliner recognising the function: if a
+    # numba release stopped doing so, the function would be compiled on its own (and run
+    # as a call per lane). A compile event names every function numba compiles.
+    from numba.core import event
+
+    from auvdepth.jit import jitable
+
+    @jitable(inline=True)
+    def twice_plus(x, i, c):  # type: ignore[no-untyped-def]
+        x[i] = 2.0 * x[i] + c
+
+    def caller(x):  # type: ignore[no-untyped-def]
+        for i in range(x.shape[0]):
+            twice_plus(x, i, 1.0)
+
+    compiled = []
+
+    class Names(event.Listener):
+        def on_start(self, ev):  # type: ignore[no-untyped-def]
+            compiled.append(ev.data["dispatcher"].py_func.__name__)
+
+        def on_end(self, ev):  # type: ignore[no-untyped-def]
+            pass
+
+    x = np.arange(3.0)
+    with event.install_listener("numba:compile", Names()):
+        numba.njit(caller)(x)
+    assert x.tolist() == [1.0, 3.0, 5.0]
+    assert "caller" in compiled and "twice_plus" not in compiled
+    twice_plus(x, 0, 0.5)  # still a Python function
+    assert x[0] == 2.5
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

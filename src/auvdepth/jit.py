@@ -98,15 +98,24 @@ def _blas_controller() -> Any:
 def jitable(fn: F | None = None, *, inline: bool = False) -> Any:
     """Mark ``fn`` callable from compiled code; it stays the same Python function.
 
-    ``@jitable(inline=True)`` also inlines it into its compiled callers (numba's
-    ``inline='always'``): for the per-sample functions of a loop over lanes, where a call
-    per lane costs more than its arithmetic and keeps the loop from running over several
-    lanes at once.
+    ``@jitable(inline=True)`` also inlines it into its compiled callers: for the per-sample
+    functions of a loop over lanes, where a call per lane costs more than its arithmetic and
+    keeps the loop from running over several lanes at once. The function is inlined as
+    numba inlines ``@njit(inline='always')``: its bytecode's IR goes into the caller's
+    before typing, and it is typed once, there. numba's inliner recognises such a function
+    by its ``targetoptions`` and ``py_func`` attributes, which this sets. (An overload with
+    ``inline='always'`` would also inline it, but numba first compiles the function on
+    its own and types it a second time for the inlining: about 2 s more of a first
+    compile of the loop.) Its overload, registered as for every jitable, only gives the
+    name a type in the caller.
     """
 
     def mark(f: F) -> F:
         if numba is not None:
-            register_jitable(inline="always" if inline else "never")(f)
+            register_jitable(f)
+            if inline:
+                f.targetoptions = {"inline": "always"}  # type: ignore[attr-defined]
+                f.py_func = f  # type: ignore[attr-defined]
         return f
 
     return mark if fn is None else mark(fn)
