@@ -522,10 +522,12 @@ def nonlinear_metrics(
     u: FloatArray,
     saturation: float,
     rate_band: float,
+    step: StepMetrics | None = None,
 ) -> NonlinearMetrics:
     # rise, settling (2 %), overshoot and offset of the last command step: as for the linear
-    # simulator; the saturation time is the nonlinear record's own (on the command u_k)
-    step = step_metrics(t, r, z)
+    # simulator (``step``: already measured); the saturation time is the nonlinear record's
+    # own (on the command u_k)
+    step = step_metrics(t, r, z) if step is None else step
     held = np.diff(t)
     in_sat = rate_limited = None
     if math.isfinite(saturation):

@@ -30,7 +30,12 @@ from auvdepth.models.vehicle import Vehicle
 from auvdepth.simulation.inputs import LoopSettings, setup_run
 from auvdepth.simulation.linear import run_record
 from auvdepth.simulation.loop import EXTERNAL, NONLINEAR, DiscretePlant
-from auvdepth.simulation.metrics import nonlinear_metrics
+from auvdepth.simulation.metrics import (
+    last_change,
+    metric_settings,
+    nonlinear_metrics,
+    step_result,
+)
 from auvdepth.simulation.results import NonlinearResult, readonly
 from auvdepth.simulation.zoh import split_delay
 from auvdepth.validation import finite, positive
@@ -214,11 +219,13 @@ def simulate_nonlinear(
         setup.dt, np.zeros((0, 0, 1)), np.zeros((0, 1)), np.zeros((0, 1)), np.zeros((0, 4)),
         model.coefficients[None], load, 10.0 * model.speed,
     )  # fmt: skip
-    x, command, applied, pitch_command, diverged, used, _ = run_record(
-        plant, setup.coeffs, x0, setup.reference, setup.time, backend, hook
+    time, raw = setup.time, setup.raw_reference
+    # the step metrics of the last command, streamed in the loop (as for the linear run)
+    ms = metric_settings(time, last_change(time, raw), float(raw[-1]), math.inf)
+    x, command, applied, pitch_command, diverged, used, values = run_record(
+        plant, setup.coeffs, x0, setup.reference, time, backend, hook, (ms, raw)
     )
     m = command.size
-    time = setup.time
     if diverged:
         messages.append(
             f"the run diverged after t = {time[m - 1]:g} s (non-finite state, |theta| >= 90 deg "
@@ -227,9 +234,11 @@ def simulate_nonlinear(
     t = time[:m]
     ref = setup.raw_reference[:m]
     c = setup.coeffs
+    step = None if diverged else step_result(values, t, ref, x[:, 3], ms, None, False)
     metrics = nonlinear_metrics(
-        t, ref, x[:, 3], x[:, 0], x[:, 1], x[:, 2], applied, command, c.saturation, c.rate_band
-    )
+        t, ref, x[:, 3], x[:, 0], x[:, 1], x[:, 2], applied, command, c.saturation, c.rate_band,
+        step,
+    )  # fmt: skip
     return NonlinearResult(
         time=readonly(t.copy()),
         reference=readonly(ref.copy()),
