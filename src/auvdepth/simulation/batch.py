@@ -28,11 +28,10 @@ from auvdepth.design.observer import DisturbanceObserver
 from auvdepth.errors import InputError
 from auvdepth.jit import check_backend, default_threads, one_blas_thread
 from auvdepth.models.controller import CascadeGains, ControllerGains
+from auvdepth.simulation import metrics as sm
 from auvdepth.simulation.inputs import LoopSettings, setup_run
 from auvdepth.simulation.linear import discretize_observer
 from auvdepth.simulation.loop import LANES, LINEAR, DiscretePlant, run_loop, run_loop_compiled
-from auvdepth.simulation.metrics import METRIC_NAMES as _STEP_METRICS
-from auvdepth.simulation.metrics import MetricSettings, metric_settings
 from auvdepth.simulation.plants import Plant, PlantBatch
 from auvdepth.simulation.results import BatchMetrics, BatchResult
 from auvdepth.simulation.zoh import discretize_batch, split_delay
@@ -51,16 +50,15 @@ def _run_blocks(
     delay: FloatArray,
     outputs: tuple[int, int, int],
     setup: Any,
-    ms: MetricSettings,
+    ms: sm.MetricSettings,
     keep_slot: IntArray,
     depth: FloatArray,
     applied: FloatArray,
-    metrics: FloatArray,
     samples: IntArray,
     threads: int | None,
-) -> FloatArray:
+) -> tuple[FloatArray, FloatArray]:
     """:func:`~auvdepth.simulation.loop.run_loop` over blocks of variants; returns the
-    envelopes of the blocks.
+    envelopes of the blocks and the metrics of the variants.
 
     ``threads=None``: the interpreted loop over one block of every variant (numpy runs the
     lanes). Else the compiled loop over blocks of at most LANES variants (padded to whole
@@ -79,7 +77,7 @@ def _run_blocks(
     K = setup.time.size
     envelope = np.empty((blocks, 2, K))
     envelope[:, 0], envelope[:, 1] = np.inf, -np.inf
-    block_metrics = np.empty((blocks, width, metrics.shape[1]))
+    block_metrics = np.empty((blocks, sm.N_ACCUMULATORS, width))
     block_samples = np.empty((blocks, width), dtype=np.int64)
     no_states, no_rows = np.zeros((0, K, n)), np.zeros((0, K))
     loop = run_loop if threads is None else run_loop_compiled
@@ -106,9 +104,9 @@ def _run_blocks(
         else:
             with ThreadPoolExecutor(max_workers=threads) as pool:
                 list(pool.map(run_block, range(blocks)))
-    metrics[:] = block_metrics.reshape(-1, metrics.shape[1])[:N]
     samples[:] = block_samples.reshape(-1)[:N]
-    return envelope
+    acc = np.moveaxis(block_metrics, 0, 1).reshape(sm.N_ACCUMULATORS, -1)[:, :N]
+    return envelope, sm.metrics_finish(acc, ms, K, setup.time)
 
 
 def simulate_batch(
@@ -207,13 +205,12 @@ def simulate_batch(
     time = setup.time
     K = time.size
     last = float(setup.raw_reference[-1])
-    ms = metric_settings(time, setup.commands[-1][0], last, setup.coeffs.saturation)
-    metrics = np.empty((N, len(_STEP_METRICS)))
+    ms = sm.metric_settings(time, setup.commands[-1][0], last, setup.coeffs.saturation)
     samples = np.empty(N, dtype=np.int64)
     depth, stern = np.full((2, keep_idx.size, K), np.nan)
     with np.errstate(all="ignore"):  # diverged lanes give inf and nan until they stop
-        envelope = _run_blocks(
-            batch, delay, outputs, setup, ms, keep_slot, depth, stern, metrics, samples,
+        envelope, metrics = _run_blocks(
+            batch, delay, outputs, setup, ms, keep_slot, depth, stern, samples,
             None if chosen == "numpy" else int(threads),
         )  # fmt: skip
     diverged = samples < K
@@ -222,7 +219,7 @@ def simulate_batch(
     env_max = envelope[:, 1].max(axis=0)
     env_min[~np.isfinite(env_min)] = np.nan
     env_max[~np.isfinite(env_max)] = np.nan
-    cols = {name: metrics[:, i].copy() for i, name in enumerate(_STEP_METRICS)}
+    cols = {name: metrics[:, i].copy() for i, name in enumerate(sm.METRIC_NAMES)}
     messages = list(setup.messages)
     n_frac = int(np.count_nonzero(split_delay(delay, setup.dt)[1] > 0.0))
     if n_frac:

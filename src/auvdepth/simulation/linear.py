@@ -57,10 +57,11 @@ from auvdepth.simulation.loop import (
     run_loop_compiled,
 )
 from auvdepth.simulation.metrics import (
-    METRIC_NAMES,
+    N_ACCUMULATORS,
     MetricSettings,
     last_change,
     metric_settings,
+    metrics_finish,
     step_metrics,
     step_result,
 )
@@ -140,18 +141,19 @@ def run_record(
     samples = np.zeros(1, dtype=np.int64)
     fn = loop_function(backend, hook)
     ms, raw = metrics or (MetricSettings(0, math.nan, 0.0, 0.02, math.inf), reference)
-    values = np.zeros((0 if metrics is None else 1, len(METRIC_NAMES)))
+    acc = np.zeros((0 if metrics is None else N_ACCUMULATORS, 1))
     no_rows = np.zeros((0, n))
     with np.errstate(over="ignore", invalid="ignore"):
         fn(
             plant, c, reference, raw, time, ms, hook, x0.reshape(nx, 1),
             np.zeros(1, dtype=np.int64), states, no_rows, command, applied, pitch, no_rows,
-            values, samples,
+            acc, samples,
         )  # fmt: skip
     m = int(samples[0])
     used = "python" if fn is run_loop else "numba"
     theta_c = pitch[0, :m] if c.cascade else None
-    return states[0, :m], command[0, :m], applied[0, :m], theta_c, m < n, used, values.ravel()
+    values = metrics_finish(acc, ms, n, time)[0] if metrics else np.zeros(0)
+    return states[0, :m], command[0, :m], applied[0, :m], theta_c, m < n, used, values
 
 
 def linear_plant(

@@ -8,7 +8,8 @@ output is held over [t_k, t_{k+1})):
    disturbance observer's estimate, the command u_k = kp e_k + I_k + D_k - d_hat_k, the
    stern-plane actuator (travel limit, rate limit, first-order lag) giving the applied angle
    a_k, and the integral update with anti-windup;
-3. :func:`~auvdepth.simulation.metrics.metrics_update`: the step metrics, streamed;
+3. :func:`~auvdepth.simulation.metrics.metrics_update`: the step metrics, streamed
+   (:func:`~auvdepth.simulation.metrics.metrics_finish` gives them at the end);
 4. :func:`advance`: the plant from t_k to t_{k+1} driven by the delayed, held angle
    a_{k-n} (and a_{k-n-1} for a delay of n + f samples, 0 < f < 1): the exact ZOH step of
    a linear plant, or classical fourth-order Runge-Kutta of the nonlinear depth-plane
@@ -36,7 +37,6 @@ from auvdepth.models.nonlinear import depth_plane_rhs
 from auvdepth.simulation.metrics import (
     N_ACCUMULATORS,
     MetricSettings,
-    metrics_finish,
     metrics_start,
     metrics_update,
 )
@@ -324,8 +324,8 @@ def run_loop(
     samples it ran. Outputs with no rows are not filled: a kept lane (``keep_slot[i] >= 0``)
     fills its row of ``states`` (rows, K, nx), ``depth``, ``command`` u_k, ``applied`` a_k
     and ``pitch_command`` (a cascade's theta_c) (rows, K); ``envelope`` (2, K) takes the
-    running minimum and maximum of the depth over the lanes, ``metrics[i]`` the streamed
-    :data:`METRIC_NAMES`."""
+    running minimum and maximum of the depth over the lanes, ``metrics[:, i]`` the streamed
+    metrics' accumulators (:func:`~auvdepth.simulation.metrics.metrics_finish`)."""
     n_samples = reference.shape[0]
     nx, width = x0.shape
     cols = lane_columns(width, LANES)
@@ -420,11 +420,9 @@ def run_loop(
                 for j in range(nx):
                     xn[j, li] = select(alive[li], xn[j, li], 0.0)
         x, xn = xn, x
-    if metrics.shape[0] > 0:  # (a lane that stopped early has no metrics: NaN in the batch)
+    for r in range(metrics.shape[0]):  # (a lane that stopped early: NaN in the batch)
         for li in lanes(width):
-            metrics_finish(
-                acc, li, ms, n_samples, time[min(ms.step_index, n_samples - 1)], metrics, li
-            )
+            metrics[r, li] = acc[r, li]
 
 
 #: The compiled loop (None without numba); it releases the GIL, so threads run it in parallel.

@@ -59,11 +59,11 @@ METRIC_NAMES: tuple[str, ...] = (
 _RISE, _SETTLE, _OVERSHOOT, _PEAK, _IAE, _ISE, _SSE, _SAT = range(8)
 
 # streaming accumulators (beyond the ones named above)
-_Y0, _SIZE, _PPREV, _T10, _T90, _PMAX, _JOUT, _DOUT, _DAFTER, _TOUT, _TAFTER = range(8, 19)
+_Y0, _QPREV, _T10, _T90, _QMAX, _JOUT, _DOUT, _DAFTER = range(8, 16)
 
-_AEPREV, _SEPREV, _ATLIMIT = range(19, 22)
+_AEPREV, _SEPREV, _ATLIMIT = range(16, 19)
 
-N_ACCUMULATORS = 22
+N_ACCUMULATORS = 19
 
 
 class MetricSettings(NamedTuple):
@@ -111,19 +111,27 @@ def metrics_start(m: Any) -> None:
     m[:] = 0.0
     m[_T10] = np.nan
     m[_T90] = np.nan
-    m[_PMAX] = -np.inf
+    m[_QMAX] = -np.inf
     m[_JOUT] = -1.0
 
 
 @jitable(inline=True)
 def _crossing(
-    m: Any, i: Any, slot: int, level: float, p: Any, on: Any, first: bool, t: float, t0: float
+    m: Any,
+    i: Any,
+    slot: int,
+    level: Any,
+    q: Any,
+    on: Any,
+    first: bool,
+    t: float,
+    t0: float,
+    inverse: Any,
 ) -> None:
-    # first time the progress p reaches ``level`` (while ``on``), interpolated linearly
-    # between samples
-    dp = p - m[_PPREV, i]
-    at = select(first, t, t0 + (t - t0) * (level - m[_PPREV, i]) / select(dp == 0.0, 1.0, dp))
-    m[slot, i] = select(on & (m[slot, i] != m[slot, i]) & (p >= level), at, m[slot, i])
+    # the first time q reaches ``level`` [m] (while ``on``), interpolated linearly between
+    # samples (``inverse``: 1 / (q_k - q_{k-1}), shared by the levels)
+    at = select(first, t, t0 + (t - t0) * (level - m[_QPREV, i]) * inverse)
+    m[slot, i] = select(on & (m[slot, i] != m[slot, i]) & (q >= level), at, m[slot, i])
 
 
 @jitable(inline=True)
@@ -151,57 +159,68 @@ def metrics_update(
     first = k == ms.step_index  # the step's sample: the start of the measured response
     on = (k >= ms.step_index) & (k < ms.end_index)
     y0 = select(first, select(ms.initial != ms.initial, y, ms.initial + 0.0 * y), m[_Y0, i])
-    size = select(first, ms.final - y0, m[_SIZE, i])
     m[_Y0, i] = y0
-    m[_SIZE, i] = size
-    p = (y - y0) / select(size == 0.0, 1.0, size)  # 0 at the start, 1 at the target
-    _crossing(m, i, _T10, 0.1, p, on, first, t, t_prev)
-    _crossing(m, i, _T90, 0.9, p, on, first, t, t_prev)
-    m[_PMAX, i] = select(on, np.maximum(m[_PMAX, i], p), m[_PMAX, i])
-    dev = np.abs(p - 1.0)
-    outside = on & (dev > ms.band)
-    after = on & np.logical_not(dev > ms.band) & (m[_JOUT, i] == k - 1)
+    # the progress, in metres along the step (no division): q from 0 at the start to |size|
+    # at the target
+    size = ms.final - y0
+    q = select(size < 0.0, y0 - y, y - y0)
+    span = np.abs(size)
+    dq = q - m[_QPREV, i]
+    inverse = 1.0 / select(dq == 0.0, 1.0, dq)
+    _crossing(m, i, _T10, 0.1 * span, q, on, first, t, t_prev, inverse)
+    _crossing(m, i, _T90, 0.9 * span, q, on, first, t, t_prev, inverse)
+    m[_QMAX, i] = select(on, np.maximum(m[_QMAX, i], q), m[_QMAX, i])
+    dev = np.abs(q - span)
+    out_of_band = dev > ms.band * span
+    outside = on & out_of_band
+    after = on & np.logical_not(out_of_band) & (m[_JOUT, i] == k - 1)
     m[_DAFTER, i] = select(after, dev, m[_DAFTER, i])
-    m[_TAFTER, i] = select(after, t, m[_TAFTER, i])
     m[_JOUT, i] = select(outside, k, m[_JOUT, i])
     m[_DOUT, i] = select(outside, dev, m[_DOUT, i])
-    m[_TOUT, i] = select(outside, t, m[_TOUT, i])
-    m[_PPREV, i] = select(on, p, m[_PPREV, i])
+    m[_QPREV, i] = select(on, q, m[_QPREV, i])
 
 
-@jitable
-def metrics_finish(
-    m: Any, i: Any, ms: MetricSettings, n: int, t_step: float, out: Any, j: Any
-) -> None:
-    """Lane ``i``'s METRIC_NAMES into ``out[j]`` after ``n`` samples (NaN: undefined).
+def metrics_finish(m: FloatArray, ms: MetricSettings, n: int, time: FloatArray) -> FloatArray:
+    """The METRIC_NAMES of each lane (columns of the accumulators ``m``) after ``n`` samples
+    at ``time`` [s], shape (lanes, 8) (NaN: undefined).
 
-    Rise time 10-90 %, 2 % settling time (from the step at ``t_step`` [s] until the depth
-    stays in the band, interpolated), overshoot [%], peak |a| [rad], IAE [m s] and ISE
-    [m^2 s] by the trapezoidal rule, final error [m], time at the travel limit [s]; the
-    first three from the samples before ``ms.end_index``.
+    Rise time 10-90 %, 2 % settling time (from the step until the depth stays in the band,
+    interpolated), overshoot [%], peak |a| [rad], IAE [m s] and ISE [m^2 s] by the
+    trapezoidal rule, final error [m], time at the travel limit [s]; the first three from
+    the samples before ``ms.end_index``.
     """
-    n = min(n, ms.end_index)
-    defined = (m[_SIZE, i] != 0.0) & (n - ms.step_index >= 2)
-    nan = np.nan
-    out[j, _RISE] = select(defined, m[_T90, i] - m[_T10, i], nan)
-    den = m[_DOUT, i] - m[_DAFTER, i]
-    frac = (m[_DOUT, i] - ms.band) / select(den == 0.0, 1.0, den)
-    s = m[_TOUT, i] + (m[_TAFTER, i] - m[_TOUT, i]) * frac
-    settle = select(m[_JOUT, i] < 0.0, t_step, select(m[_JOUT, i] == n - 1, nan, s)) - t_step
-    out[j, _SETTLE] = select(defined, settle, nan)
-    out[j, _OVERSHOOT] = select(defined, 100.0 * np.maximum(0.0, m[_PMAX, i] - 1.0), nan)
-    out[j, _PEAK] = m[_PEAK, i]
-    out[j, _IAE] = m[_IAE, i] / 2.0
-    out[j, _ISE] = m[_ISE, i] / 2.0
-    out[j, _SSE] = m[_SSE, i]
-    out[j, _SAT] = m[_SAT, i] if math.isfinite(ms.saturation_threshold) else nan + 0.0 * m[_SAT, i]
+    n_on = min(n, ms.end_index)
+    t_step = time[min(ms.step_index, n - 1)]
+    span = np.abs(ms.final - m[_Y0])
+    defined = (span != 0.0) & (n_on - ms.step_index >= 2)
+    out = np.full((m.shape[1], len(METRIC_NAMES)), np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out[:, _RISE] = np.where(defined, m[_T90] - m[_T10], np.nan)
+        # the band entered between the last sample outside it, j, and j + 1
+        j = m[_JOUT].astype(np.int64)
+        t_out, t_after = time[j], time[np.minimum(j + 1, n - 1)]
+        den = m[_DOUT] - m[_DAFTER]
+        frac = (m[_DOUT] - ms.band * span) / np.where(den == 0.0, 1.0, den)
+        settle = np.where(j == n_on - 1, np.nan, t_out + (t_after - t_out) * frac)
+        settle = np.where(j < 0, t_step, settle) - t_step
+        out[:, _SETTLE] = np.where(defined, settle, np.nan)
+        peak = m[_QMAX] / np.where(defined, span, 1.0)
+        out[:, _OVERSHOOT] = np.where(defined, 100.0 * np.maximum(0.0, peak - 1.0), np.nan)
+    out[:, _PEAK] = m[_PEAK]
+    out[:, _IAE] = m[_IAE] / 2.0
+    out[:, _ISE] = m[_ISE] / 2.0
+    out[:, _SSE] = m[_SSE]
+    if math.isfinite(ms.saturation_threshold):
+        out[:, _SAT] = m[_SAT]
+    return out
 
 
 @jitable
 def record_metrics(
     ms: MetricSettings, time: FloatArray, raw: FloatArray, y: FloatArray, a: FloatArray
 ) -> FloatArray:
-    """:func:`metrics_finish` of a whole record (``a`` may be empty: peak 0)."""
+    """The accumulators (N_ACCUMULATORS, 1) of a whole record, for :func:`metrics_finish`
+    (``a`` may be empty: peak 0)."""
     m = np.empty((N_ACCUMULATORS, 1))
     metrics_start(m)
     n = time.shape[0]
@@ -210,9 +229,7 @@ def record_metrics(
         metrics_update(
             m, 0, ms, k, time[k], time[k - 1] if k > 0 else time[0], y[k], raw[k] - y[k], ak
         )
-    out = np.empty((1, len(METRIC_NAMES)))
-    metrics_finish(m, 0, ms, n, time[min(ms.step_index, n - 1)], out, 0)
-    return out[0]
+    return m
 
 
 @dataclass(frozen=True)
@@ -422,7 +439,7 @@ def step_metrics(
     ms = metric_settings(t, float(step_time), yf, limit, y0, band, disturbance_time)
     run = record_metrics_compiled if numba_available() else None
     with np.errstate(all="ignore"):  # inf and nan of a diverged record propagate
-        values = (run or record_metrics)(ms, t, r, y, a)
+        values = metrics_finish((run or record_metrics)(ms, t, r, y, a), ms, t.size, t)[0]
     return step_result(values, t, r, y, ms, disturbance_time, stern_plane is not None)
 
 
