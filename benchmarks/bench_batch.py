@@ -14,8 +14,11 @@ them).
   the time scaled to 1000 (the loop is per variant). Its depth equals the batch's to
   rounding (printed).
 * :func:`auvdepth.simulation.batch.simulate_batch` (the exact ZOH of every variant, the
-  loop, streamed metrics and envelope): numba on 1 and on all threads, and the numpy
-  kernel; best of R rounds, after an untimed call (compilation, caches).
+  loop, streamed metrics and envelope): numba on 1 and on all threads (best of R rounds)
+  and the numpy kernel (best of min(R, 3)), after an untimed call (compilation, caches).
+
+The baseline's passes and the kernels' rounds are interleaved (round r: a baseline pass,
+then each kernel), so that a slow spell of the machine weighs on both sides of a ratio.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from functools import partial
 import control
 import numpy as np
 
-from auvdepth.jit import default_threads, numba_available
+from auvdepth.jit import default_threads, numba_available, one_blas_thread
 from auvdepth.models.controller import ControllerGains
 from auvdepth.simulation.batch import simulate_batch
 from auvdepth.simulation.plants import PlantBatch
@@ -71,56 +74,65 @@ def closed_loop(A: np.ndarray, B: np.ndarray) -> control.StateSpace:
     return control.ss(a_cl, b_cl, np.hstack([c, [[0.0]]]), [[0.0]], DT)
 
 
-def baseline(A: np.ndarray, B: np.ndarray, rounds: int) -> tuple[float, np.ndarray]:
-    """The best of ``rounds`` passes of python-control's loop over the variants (as the
-    kernels are timed: the best of their rounds), and its depths."""
+def baseline_pass(A: np.ndarray, B: np.ndarray, depth: np.ndarray) -> float:
+    """One timed pass of python-control's loop over the variants; their depths into
+    ``depth``."""
     t = np.arange(STEPS) * DT
-    depth = np.empty((A.shape[0], STEPS))
-    times = []
-    for _ in range(rounds):
-        t0 = time.perf_counter()
-        for i in range(A.shape[0]):
-            u = np.ones(STEPS)
-            depth[i] = control.forced_response(closed_loop(A[i], B[i]), T=t, U=u).y[0]
-        times.append(time.perf_counter() - t0)
-    return min(times), depth
+    t0 = time.perf_counter()
+    for i in range(A.shape[0]):
+        u = np.ones(STEPS)
+        depth[i] = control.forced_response(closed_loop(A[i], B[i]), T=t, U=u).y[0]
+    return time.perf_counter() - t0
 
 
-def best(fn, rounds: int) -> float:  # type: ignore[no-untyped-def]
-    fn()  # untimed: compilation and caches
-    times = []
-    for _ in range(rounds):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+def timed(fn) -> float:  # type: ignore[no-untyped-def]
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--baseline-variants", type=int, default=50, help="variants timed (M)")
-    p.add_argument("--rounds", type=int, default=5, help="timed rounds per kernel (R)")
+    p.add_argument("--rounds", type=int, default=5, help="timed rounds per numba kernel (R)")
     p.add_argument(
-        "--baseline-rounds", type=int, default=3, help="timed passes of the baseline (best)"
+        "--baseline-rounds", type=int, default=3, help="timed passes of the baseline (B)"
     )
     args = p.parse_args()
     A, B = variants(N_CASE)
     plants = PlantBatch(A, B, 0.0, 3)
     m = args.baseline_variants
-    t_base, depth_base = baseline(A[:m], B[:m], args.baseline_rounds)
-    t_base *= N_CASE / m
-    print(f"python-control forced_response loop, {N_CASE} variants: {t_base:.2f} s")
-    keep = np.arange(m)
-    res = simulate_batch(plants, PD, keep=keep, backend="numpy", **CASE)
-    gap = np.max(np.abs(res.depth - depth_base))
-    print(f"  max |depth - batch depth| over {m} variants: {gap:.2e} m")
     kernels = [("numpy", 1)]
     if numba_available():
         kernels = [("numba", 1), ("numba", default_threads()), *kernels]
-    for backend, threads in kernels:
-        rounds = args.rounds if backend == "numba" else 1
-        run = partial(simulate_batch, plants, PD, backend=backend, threads=threads, **CASE)
-        t = best(run, rounds)
+    runs = {
+        (backend, threads): partial(
+            simulate_batch, plants, PD, backend=backend, threads=threads, **CASE
+        )
+        for backend, threads in kernels
+    }
+    for run in runs.values():
+        run()  # untimed: compilation and caches
+    # the rounds interleave the baseline and the kernels, so that a slow spell of this
+    # machine slows both sides of a ratio; BLAS on one thread throughout (its idle threads
+    # would spin beside the kernel's, and the baseline's matrices are 5 x 5)
+    depth_base = np.empty((m, STEPS))
+    base: list[float] = []
+    times: dict[tuple[str, int], list[float]] = {k: [] for k in runs}
+    with one_blas_thread():
+        for r in range(max(args.rounds, args.baseline_rounds)):
+            if r < args.baseline_rounds:
+                base.append(baseline_pass(A[:m], B[:m], depth_base) * N_CASE / m)
+            for (backend, threads), run in runs.items():
+                if r < (args.rounds if backend == "numba" else min(args.rounds, 3)):
+                    times[backend, threads].append(timed(run))
+    t_base = min(base)
+    print(f"python-control forced_response loop, {N_CASE} variants: {t_base:.2f} s")
+    res = simulate_batch(plants, PD, keep=np.arange(m), backend="numpy", **CASE)
+    gap = np.max(np.abs(res.depth - depth_base))
+    print(f"  max |depth - batch depth| over {m} variants: {gap:.2e} m")
+    for (backend, threads), ts in times.items():
+        t = min(ts)
         label = f"{backend}, {threads} thread{'s' if threads > 1 else ''}"
         print(f"{label:>18}: {1e3 * t:9.1f} ms   {t_base / t:8.0f}x the python-control loop")
 

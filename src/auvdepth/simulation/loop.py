@@ -391,14 +391,13 @@ def run_loop(
                 pitch_command[row, k] = select(alive[i], st[_C, i], pitch_command[row, k])
         if k == n_samples - 1:
             break
-        # the delayed inputs a_{k-n}, a_{k-n-1} from the ring (holding 0 where not yet
-        # written: it is longer than every delay by 2), and the observer's z_{k+1} =
-        # q z_k + h0 a_{k-m} + h1 a_{k-m-1}
+        # the delayed input a_{k-n} from the ring (holding 0 where not yet written: it is
+        # longer than every delay by 2), a_{k-n-1} the previous sample's, and the
+        # observer's z_{k+1} = q z_k + h0 a_{k-m} + h1 a_{k-m-1}
         for li in lanes(width):
             j0 = slot - steps[li]
-            j0 = select(j0 < 0, j0 + size, j0)
-            a0[li] = ring[j0, column[li]]
-            a1[li] = ring[select(j0 > 0, j0 - 1, size - 1), column[li]]
+            a1[li] = a0[li]
+            a0[li] = ring[select(j0 < 0, j0 + size, j0), column[li]]
         if c.observer:
             j0 = slot - nq
             j0 = select(j0 < 0, j0 + size, j0)
