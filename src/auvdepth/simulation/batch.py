@@ -62,9 +62,9 @@ def _run_blocks(
 
     ``threads=None``: the interpreted loop over one block of every variant (numpy runs the
     lanes). Else the compiled loop over blocks of at most LANES variants (padded to whole
-    blocks with copies of variant 0) on ``threads`` threads. A block's plants are
-    discretised in its thread (scipy's expm holds the GIL, the compiled loop releases it:
-    the two overlap); each plant's ZOH is its own.
+    blocks with copies of variant 0) on ``threads`` threads. The blocks' plants are
+    discretised first (numpy holds the GIL: in the threads it stalls the others' Python
+    parts, measured 10 % of the time on 2 threads); each plant's ZOH is its own.
     """
     from concurrent.futures import ThreadPoolExecutor
 
@@ -82,23 +82,25 @@ def _run_blocks(
     no_states, no_rows = np.zeros((0, K, n)), np.zeros((0, K))
     loop = run_loop if threads is None else run_loop_compiled
 
-    def run_block(b: int) -> None:
-        i = lane[b]
+    def block_plant(i: IntArray) -> DiscretePlant:
         d = discretize_batch(batch.A[i], batch.B[i], setup.dt, delay[i])
         phi, g0, g1 = (
             np.ascontiguousarray(np.moveaxis(v, 0, -1)) for v in (d.phi, d.gamma0, d.gamma1)
         )
-        plant = DiscretePlant(
+        return DiscretePlant(
             LINEAR, *outputs, d.delay_steps, d.delay_fraction, setup.dt, phi, g0, g1,
             np.zeros((0, n)), np.zeros((0, 0)), np.zeros(0), setup.divergence_bound,
         )  # fmt: skip
+
+    def run_block(b: int) -> None:
         loop(  # type: ignore[misc]
-            plant, setup.coeffs, setup.reference, setup.raw_reference, setup.time, ms, None,
+            plants[b], setup.coeffs, setup.reference, setup.raw_reference, setup.time, ms, None,
             np.zeros((n, width)), slots[b], no_states, depth, no_rows, applied, no_rows,
             envelope[b], block_metrics[b], block_samples[b],
         )  # fmt: skip
 
     with one_blas_thread():
+        plants = [block_plant(i) for i in lane]
         if threads is None:
             run_block(0)
         else:
