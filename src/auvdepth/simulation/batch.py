@@ -93,10 +93,11 @@ def _run_blocks(
         )  # fmt: skip
 
     def run_block(b: int) -> None:
+        kept = np.flatnonzero(slots[b] >= 0)
         loop(  # type: ignore[misc]
             plants[b], setup.coeffs, setup.reference, setup.raw_reference, setup.time, ms, None,
-            np.zeros((n, width)), slots[b], no_states, depth, no_rows, applied, no_rows,
-            envelope[b], block_metrics[b], block_samples[b],
+            np.zeros((n, width)), np.stack([kept, slots[b, kept]]), no_states, depth, no_rows,
+            applied, no_rows, envelope[b], block_metrics[b], block_samples[b],
         )  # fmt: skip
 
     with one_blas_thread():

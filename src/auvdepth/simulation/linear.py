@@ -146,7 +146,7 @@ def run_record(
     with np.errstate(over="ignore", invalid="ignore"):
         fn(
             plant, c, reference, raw, time, ms, hook, x0.reshape(nx, 1),
-            np.zeros(1, dtype=np.int64), states, no_rows, command, applied, pitch, no_rows,
+            np.zeros((2, 1), dtype=np.int64), states, no_rows, command, applied, pitch, no_rows,
             acc, samples,
         )  # fmt: skip
     m = int(samples[0])

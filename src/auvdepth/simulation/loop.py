@@ -305,7 +305,7 @@ def run_loop(
     ms: MetricSettings,
     hook: Any,
     x0: FloatArray,
-    keep_slot: IntArray,
+    kept: IntArray,
     states: FloatArray,
     depth: FloatArray,
     command: FloatArray,
@@ -321,8 +321,8 @@ def run_loop(
     Each lane starts from ``x0[:, i]`` (nx, lanes) and runs the same arithmetic whatever
     the other lanes (the samples are the outer loop, the lanes the inner one); it stops
     after its last sample inside the divergence bound, and ``samples[i]`` is the number of
-    samples it ran. Outputs with no rows are not filled: a kept lane (``keep_slot[i] >= 0``)
-    fills its row of ``states`` (rows, K, nx), ``depth``, ``command`` u_k, ``applied`` a_k
+    samples it ran. Outputs with no rows are not filled: kept lane ``kept[0, j]`` fills row
+    ``kept[1, j]`` of ``states`` (rows, K, nx), ``depth``, ``command`` u_k, ``applied`` a_k
     and ``pitch_command`` (a cascade's theta_c) (rows, K); ``envelope`` (2, K) takes the
     running minimum and maximum of the depth over the lanes, ``metrics[:, i]`` the streamed
     metrics' accumulators (:func:`~auvdepth.simulation.metrics.metrics_finish`)."""
@@ -341,7 +341,7 @@ def run_loop(
     for j in range(nx):  # (a loop: a slice assignment compiles a shape check's message)
         for li in lanes(width):
             x[j, li] = x0[j, li]
-    xn, work = np.zeros_like(x), np.zeros_like(x)
+    xn, work = np.zeros((nx, cols)), np.zeros((nx, cols))
     a0, a1 = np.zeros(cols), np.zeros(cols)
     y_k, u_k, a_k = np.zeros(cols), np.zeros(cols), np.zeros(cols)  # this sample's
     st = np.zeros((N_CONTROLLER_STATES, cols))
@@ -351,7 +351,6 @@ def run_loop(
     all_alive = True
     inside = np.ones(width, dtype=np.bool_)
     steps = plant.delay_steps
-    kept = np.flatnonzero(keep_slot >= 0)
     for li in lanes(width):
         st[_S, li] = -x[out, li]  # before t_0 the command is 0: both derivative signals -y_0
         samples[li] = n_samples
@@ -376,8 +375,8 @@ def run_loop(
                 lo = np.minimum(lo, select(alive[li], y_k[li], lo))
                 hi = np.maximum(hi, select(alive[li], y_k[li], hi))
             envelope[0, k], envelope[1, k] = np.min(lo), np.max(hi)
-        for lane in lanes(kept.shape[0]):  # the kept series, while the lane is alive
-            i, row = kept[lane], keep_slot[kept[lane]]
+        for lane in lanes(kept.shape[1]):  # the kept series, while the lane is alive
+            i, row = kept[0, lane], kept[1, lane]
             if states.shape[0] > 0:
                 for j in range(nx):
                     states[row, k, j] = select(alive[i], x[j, i], states[row, k, j])
