@@ -1,7 +1,8 @@
 """Step-response and effort metrics of a depth manoeuvre: one definition, streamed.
 
 :func:`metrics_update` adds one sample to the accumulators of a run (or of an array of
-lanes); every simulator's loop calls it, and :func:`step_metrics` runs it over a stored
+lanes) and :func:`metrics_finish` gives the metrics from them at the end; every
+simulator's loop streams them, and :func:`step_metrics` runs the same law over a stored
 record (crossing times interpolated linearly between samples). :class:`StepMetrics` holds
 rise time, 2 % settling time, overshoot, peak stern-plane angle, IAE, ISE, steady-state
 error, time in saturation and disturbance recovery time; :class:`NonlinearMetrics` the
