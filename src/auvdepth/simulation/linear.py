@@ -128,12 +128,13 @@ def run_record(
     backend: str = "auto",
     hook: Any = None,
     metrics: tuple[MetricSettings, FloatArray] | None = None,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None, bool, str, FloatArray]:
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None, bool, str, FloatArray | None]:
     """Run the loop of one lane and keep its record: (states, command, applied, pitch
     command (a cascade's theta_c, else None), diverged, backend used, metrics).
 
     ``metrics``: the settings and the (raw) command of the streamed METRIC_NAMES, returned
-    as an array (empty without).
+    as an array; None without them or for a diverged run (its metrics are those of its
+    shorter record: :func:`~auvdepth.simulation.metrics.step_metrics`).
     """
     n, nx = reference.size, x0.size
     states, command, applied = np.zeros((1, n, nx)), np.zeros((1, n)), np.zeros((1, n))
@@ -152,7 +153,7 @@ def run_record(
     m = int(samples[0])
     used = "python" if fn is run_loop else "numba"
     theta_c = pitch[0, :m] if c.cascade else None
-    values = metrics_finish(acc, ms, n, time)[0] if metrics else np.zeros(0)
+    values = metrics_finish(acc, ms, n, time)[0] if metrics and m == n else None
     return states[0, :m], command[0, :m], applied[0, :m], theta_c, m < n, used, values
 
 
@@ -405,11 +406,10 @@ def simulate(
     c = setup.coeffs
     # the step metrics streamed in the loop; a diverged run's from its shorter record
     step_time = setup.commands[-1][0]
-    if step_time > time[-1]:
-        step_time = last_change(time, setup.raw_reference)
+    measured = step_time if step_time <= time[-1] else last_change(time, setup.raw_reference)
     limit = math.inf if setup.saturation is None else setup.saturation
     start = None if disturbance is None else disturbance.start_time
-    ms = metric_settings(time, step_time, float(setup.raw_reference[-1]), limit, end_time=start)
+    ms = metric_settings(time, measured, float(setup.raw_reference[-1]), limit, end_time=start)
     states, command, applied, pitch_command, diverged, _, values = run_record(
         linear_plant(disc, ss.output_index, load, setup.divergence_bound, pitch),
         c,
@@ -435,8 +435,7 @@ def simulate(
             f"(spectral radius {rho:.6g} >= 1)"
         )
     depth = states[:, ss.output_index].copy()
-    if diverged:
-        step_time = setup.commands[-1][0]
+    if values is None:
         metrics = step_metrics(
             time[:m],
             setup.raw_reference[:m],

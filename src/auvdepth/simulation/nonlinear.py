@@ -234,7 +234,7 @@ def simulate_nonlinear(
     t = time[:m]
     ref = setup.raw_reference[:m]
     c = setup.coeffs
-    step = None if diverged else step_result(values, t, ref, x[:, 3], ms, None, False)
+    step = None if values is None else step_result(values, t, ref, x[:, 3], ms, None, False)
     metrics = nonlinear_metrics(
         t, ref, x[:, 3], x[:, 0], x[:, 1], x[:, 2], applied, command, c.saturation, c.rate_band,
         step,
